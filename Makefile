@@ -1,0 +1,45 @@
+# One command for the main job, one for the tests; both set up .venv first if needed.
+#   make all      snakemake -j2 all on config.yaml      (CONFIG=..., JOBS=... to change)
+#   make test     the test suite                         (PYTEST_ARGS=... to pass options)
+#   make smoke    the whole pipeline on configs/smoke.yaml
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed
+CONFIG ?= config.yaml
+JOBS ?= 2
+PYTEST_ARGS ?=
+SNAKEMAKE_ARGS ?=
+
+# Rules run `python -m ...`: the project's venv must come first on PATH.
+export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
+export MUJOCO_GL ?= egl
+
+.PHONY: venv all smoke test lint lock clean-results
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml requirements.lock
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	@touch $@
+
+all: venv
+	snakemake -j$(JOBS) all --configfile $(CONFIG) $(SNAKEMAKE_ARGS)
+
+smoke: venv
+	snakemake -j$(JOBS) all --configfile configs/smoke.yaml $(SNAKEMAKE_ARGS)
+
+test: venv
+	python -m pytest $(PYTEST_ARGS)
+
+lint: venv
+	snakemake --lint
+
+# Re-resolve the full dependency set after changing pyproject.toml (then commit the lock).
+lock: venv
+	$(VENV)/bin/python -m pip freeze --exclude-editable | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' > requirements.lock
+
+clean-results:
+	rm -rf results/* figures/*

@@ -1,0 +1,19 @@
+# tsd-repro: rebuild the experiments of "Trajectory Saliency Detector for Robust Imitation
+# Learning" (Zhao et al., 2026) from raw demonstrations. This file only includes the stages and
+# names the targets; every step is a CLI (`python -m ...`) that also runs by hand.
+
+import os
+
+# Absolute, so that `snakemake -s <repo>/Snakefile -d <elsewhere>` finds the default config.
+configfile: os.path.join(workflow.basedir, "config.yaml")
+
+
+include: "rules/common.smk"
+include: "rules/demos.smk"
+
+
+rule all:
+    """Everything the configuration describes."""
+    input:
+        demo_targets(),
+    default_target: True

@@ -1,0 +1,9 @@
+# The paper's sizes: Robomimic PH low-dim demonstrations (200 per task) downloaded from the
+# official hosts. Needs network access (see README, "Downloaded data").
+tasks: [lift, can, square, tool_hang, transport]
+results_dir: results/paper
+
+demos:
+  source: robomimic
+  robomimic:
+    version: v1.5

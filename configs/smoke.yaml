@@ -1,0 +1,8 @@
+# Reduced configuration for CI: the whole pipeline end to end in a few minutes.
+tasks: [lift]
+results_dir: results/smoke
+
+demos:
+  source: scripted
+  n_demos: 4
+  seed: 0

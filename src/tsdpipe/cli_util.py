@@ -1,0 +1,32 @@
+"""What every stage CLI shares: clean error exits and small JSON writes."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+# Errors that describe bad input or environment. They end a CLI with a one-line message naming
+# the problem instead of a traceback from deep inside a library.
+USER_ERRORS = (ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError, OSError)
+
+
+def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
+    """Run ``main(argv)``; turn a user error into ``error: <message>`` on stderr and exit code 2."""
+    try:
+        return int(main(argv) or 0)
+    except USER_ERRORS as err:
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+
+
+def write_json(path: str | Path, payload: dict) -> None:
+    """Write JSON atomically (temporary file, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)

@@ -1,0 +1,221 @@
+"""The one place that reads and writes Robomimic's HDF5 demonstration layout.
+
+Layout (robomimic v0.3 / v1.5 datasets)::
+
+    data/                      attrs: env_args (JSON str), total (int, sum of num_samples)
+      demo_0/                  attrs: num_samples (int), model_file (MJCF XML str), + provenance
+        actions   (T, A) float
+        rewards   (T,)   float
+        dones     (T,)   int
+        states    (T, S) float   flattened MuJoCo state before each action
+        obs/<key>       (T, ...)  observation before each action
+        next_obs/<key>  (T, ...)  observation after each action
+      demo_1/ ...
+    mask/train, mask/valid     arrays of demo names (bytes), robomimic "filter keys"
+
+Demos are named ``demo_0 ... demo_{N-1}`` contiguously (diffusion_policy's loader iterates
+them by index). Files are written atomically: a temporary file next to the target is renamed
+into place only once it is complete, so a reader never sees a partial file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Mapping, Sequence
+
+import h5py
+import numpy as np
+
+DEMO_NAME = re.compile(r"^demo_(\d+)$")
+
+
+@dataclass
+class Demo:
+    """One demonstration: T (observation, action) samples.
+
+    Attributes
+    ----------
+    actions : (T, A) array, controller inputs in [-1, 1].
+    states : (T, S) array, flattened MuJoCo state before each action.
+    obs, next_obs : dict of (T, ...) arrays keyed by observation name.
+    rewards : (T,) array.
+    dones : (T,) int array, 1 on the last sample.
+    model_file : MJCF XML of the scene the demo was recorded in.
+    attrs : extra per-demo HDF5 attributes (provenance: source demo, frame range, ...).
+    """
+
+    actions: np.ndarray
+    states: np.ndarray
+    obs: dict[str, np.ndarray]
+    next_obs: dict[str, np.ndarray]
+    rewards: np.ndarray
+    dones: np.ndarray
+    model_file: str = ""
+    attrs: dict = field(default_factory=dict)
+
+    @property
+    def num_samples(self) -> int:
+        return int(len(self.actions))
+
+
+def open_file(path: str | Path, mode: str = "r") -> h5py.File:
+    """Open an HDF5 file; a missing or non-HDF5 file is an error naming the path."""
+    path = Path(path)
+    if mode == "r" and not path.is_file():
+        raise FileNotFoundError(f"{path}: no such demo file")
+    try:
+        return h5py.File(path, mode)
+    except OSError as err:
+        raise OSError(f"{path}: not a readable HDF5 file ({err})") from None
+
+
+def demo_index(name: str) -> int:
+    """Integer index of a ``demo_<i>`` group name; ValueError otherwise."""
+    match = DEMO_NAME.match(name)
+    if match is None:
+        raise ValueError(f"not a demo group name: {name!r} (expected 'demo_<int>')")
+    return int(match.group(1))
+
+
+def sorted_demo_names(names: Sequence[str]) -> list[str]:
+    """Demo group names in numeric order (demo_2 before demo_10)."""
+    return sorted(names, key=demo_index)
+
+
+def list_demos(path: str | Path) -> list[str]:
+    """Names of the demo groups under ``data/`` of a file, in numeric order."""
+    with open_file(path) as f:
+        if "data" not in f:
+            raise KeyError(f"{path}: no 'data' group (not a Robomimic demonstration file)")
+        return sorted_demo_names([k for k in f["data"].keys() if DEMO_NAME.match(k)])
+
+
+def read_env_args(path: str | Path) -> dict:
+    """The ``data`` attribute ``env_args`` decoded from JSON."""
+    with open_file(path) as f:
+        try:
+            raw = f["data"].attrs["env_args"]
+        except KeyError:
+            raise KeyError(f"{path}: missing attribute data.attrs['env_args']") from None
+    return json.loads(raw)
+
+
+def _read_group(group: h5py.Group, keys: Sequence[str] | None) -> dict[str, np.ndarray]:
+    names = list(group.keys()) if keys is None else list(keys)
+    return {k: group[k][()] for k in names}
+
+
+def read_demo(f: h5py.File, name: str, obs_keys: Sequence[str] | None = None) -> Demo:
+    """Read one demo group of an open file (all obs keys unless ``obs_keys`` given)."""
+    g = f["data"][name]
+    attrs = {k: v for k, v in g.attrs.items() if k not in ("num_samples", "model_file")}
+    return Demo(
+        actions=g["actions"][()],
+        states=g["states"][()] if "states" in g else np.zeros((len(g["actions"]), 0)),
+        obs=_read_group(g["obs"], obs_keys),
+        next_obs=_read_group(g["next_obs"], obs_keys) if "next_obs" in g else {},
+        rewards=g["rewards"][()],
+        dones=g["dones"][()],
+        model_file=str(g.attrs.get("model_file", "")),
+        attrs=attrs,
+    )
+
+
+def iter_demos(path: str | Path, obs_keys: Sequence[str] | None = None) -> Iterator[tuple[str, Demo]]:
+    """Yield ``(name, Demo)`` for every demo of a file in numeric order."""
+    names = list_demos(path)
+    with open_file(path) as f:
+        for name in names:
+            yield name, read_demo(f, name, obs_keys)
+
+
+def read_obs_key(path: str | Path, key: str) -> list[np.ndarray]:
+    """One observation key of every demo (e.g. ``robot0_eef_pos``), in demo order."""
+    names = list_demos(path)
+    out = []
+    with open_file(path) as f:
+        for name in names:
+            obs = f["data"][name].get("obs")
+            if obs is None or key not in obs:
+                raise KeyError(f"{path}: data/{name}/obs has no key {key!r}")
+            out.append(obs[key][()])
+    return out
+
+
+def _write_demo(group: h5py.Group, demo: Demo) -> None:
+    group.create_dataset("actions", data=np.asarray(demo.actions, dtype=np.float64))
+    group.create_dataset("states", data=np.asarray(demo.states, dtype=np.float64))
+    group.create_dataset("rewards", data=np.asarray(demo.rewards, dtype=np.float64))
+    group.create_dataset("dones", data=np.asarray(demo.dones, dtype=np.int64))
+    for sub, values in (("obs", demo.obs), ("next_obs", demo.next_obs)):
+        g = group.create_group(sub)
+        for key, value in values.items():
+            g.create_dataset(key, data=np.asarray(value))
+    group.attrs["num_samples"] = demo.num_samples
+    group.attrs["model_file"] = demo.model_file
+    for key, value in demo.attrs.items():
+        group.attrs[key] = value
+
+
+def write_demos(
+    path: str | Path,
+    demos: Sequence[Demo],
+    env_args: Mapping,
+    *,
+    masks: Mapping[str, Sequence[str]] | None = None,
+    file_attrs: Mapping | None = None,
+) -> None:
+    """Write demos as ``data/demo_0 ... demo_{N-1}`` atomically.
+
+    Parameters
+    ----------
+    path : target file; replaced only when the new file is complete.
+    demos : the demos, in order.
+    env_args : robomimic ``env_args`` (env_name, type, env_kwargs), stored as JSON.
+    masks : filter keys, name -> demo names (e.g. {"train": [...], "valid": [...]}).
+        Default: all demos in ``train``, none in ``valid``.
+    file_attrs : extra attributes of the ``data`` group (provenance).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    names = [f"demo_{i}" for i in range(len(demos))]
+    if masks is None:
+        masks = {"train": names, "valid": []}
+    try:
+        with h5py.File(tmp, "w") as f:
+            data = f.create_group("data")
+            for name, demo in zip(names, demos):
+                _write_demo(data.create_group(name), demo)
+            data.attrs["env_args"] = json.dumps(dict(env_args), sort_keys=True)
+            data.attrs["total"] = int(sum(d.num_samples for d in demos))
+            for key, value in (file_attrs or {}).items():
+                data.attrs[key] = value
+            mask = f.create_group("mask")
+            for key, members in masks.items():
+                unknown = set(members) - set(names)
+                if unknown:
+                    raise ValueError(f"mask {key!r} names demos not in the file: {sorted(unknown)[:5]}")
+                mask.create_dataset(key, data=np.array(list(members), dtype="S"))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_mask(path: str | Path, key: str) -> list[str]:
+    """Demo names of the filter key ``mask/<key>``."""
+    with open_file(path) as f:
+        if "mask" not in f or key not in f["mask"]:
+            raise KeyError(f"{path}: no filter key mask/{key}")
+        return [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][key][()]]
+
+
+def total_samples(path: str | Path) -> int:
+    """Sum of ``num_samples`` over the demos of a file (the frame count)."""
+    with open_file(path) as f:
+        return int(sum(int(f["data"][n].attrs["num_samples"]) for n in f["data"] if DEMO_NAME.match(n)))

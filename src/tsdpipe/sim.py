@@ -1,0 +1,207 @@
+"""The one place that makes robosuite environments from Robomimic ``env_args``.
+
+Used by the scripted expert, replay checks, dataset expansion and policy rollouts, so that a
+demonstration file fully describes the simulator it came from.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+CONTROL_HZ = 20
+# robosuite's OSC_POSE delta actions map [-1, 1] to these set-point offsets per control step.
+OSC_POSITION_SCALE_M = 0.05
+OSC_ROTATION_SCALE_RAD = 0.5
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A Robomimic task and the robosuite environment that implements it.
+
+    Attributes
+    ----------
+    name : pipeline task id (also the Robomimic dataset folder name).
+    env_name : robosuite environment class name.
+    robots : robot models, one per arm.
+    max_steps : rollout horizon in control steps (20 Hz).
+    env_configuration : robosuite arm configuration for two-arm tasks.
+    """
+
+    name: str
+    env_name: str
+    robots: tuple[str, ...]
+    max_steps: int
+    env_configuration: str | None = None
+
+    @property
+    def action_dim(self) -> int:
+        """7 per arm: 3 position, 3 rotation (axis-angle) deltas and 1 gripper command."""
+        return 7 * len(self.robots)
+
+    @property
+    def arm_prefixes(self) -> tuple[str, ...]:
+        """Observation key prefixes of each arm: ``robot0_``, ``robot1_``..."""
+        return tuple(f"robot{i}_" for i in range(len(self.robots)))
+
+
+TASKS: dict[str, TaskSpec] = {
+    "lift": TaskSpec("lift", "Lift", ("Panda",), 400),
+    "can": TaskSpec("can", "PickPlaceCan", ("Panda",), 400),
+    "square": TaskSpec("square", "NutAssemblySquare", ("Panda",), 400),
+    "tool_hang": TaskSpec("tool_hang", "ToolHang", ("Panda",), 700),
+    "transport": TaskSpec("transport", "TwoArmTransport", ("Panda", "Panda"), 700, "opposed"),
+}
+ENV_TO_TASK = {spec.env_name: spec for spec in TASKS.values()}
+
+
+def task_spec(task: str) -> TaskSpec:
+    """The TaskSpec of a task id; ValueError naming the allowed ids otherwise."""
+    try:
+        return TASKS[task]
+    except KeyError:
+        raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASKS)}") from None
+
+
+def task_of_env_args(env_args: dict) -> TaskSpec:
+    """The TaskSpec whose robosuite environment ``env_args['env_name']`` names."""
+    name = env_args.get("env_name")
+    if name not in ENV_TO_TASK:
+        raise ValueError(f"env_args names environment {name!r}; supported: {sorted(ENV_TO_TASK)}")
+    return ENV_TO_TASK[name]
+
+
+def _quiet_robosuite() -> None:
+    # robosuite logs a macro-file warning and one line per pruned controller part at import.
+    logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def basic_controller_config() -> dict:
+    """robosuite 1.5's BASIC composite controller, OSC_POSE delta arm, reduced to the arm part."""
+    _quiet_robosuite()
+    from robosuite.controllers import load_composite_controller_config
+
+    full = load_composite_controller_config(controller="BASIC")
+    return {"type": full["type"], "body_parts": {"right": full["body_parts"]["right"]}}
+
+
+def convert_legacy_controller(controller: dict) -> dict:
+    """Convert a robosuite 1.4 part controller config (v1.4.1 datasets) to a 1.5 composite one.
+
+    robosuite 1.4 stored one arm controller (``{"type": "OSC_POSE", "kp": ...}``); 1.5 expects
+    ``{"type": "BASIC", "body_parts": {"right": {..., "gripper": {...}}}}``. 1.4 controllers took
+    deltas in the world frame, which is the robot base frame of robosuite 1.5's Panda scenes.
+    """
+    if "body_parts" in controller:
+        return copy.deepcopy(controller)
+    part = copy.deepcopy(controller)
+    part.setdefault("gripper", {"type": "GRIP"})
+    part.setdefault("input_ref_frame", "world")
+    if "control_delta" in part:
+        part["input_type"] = "delta" if part.pop("control_delta") else "absolute"
+    part.pop("interpolation", None)
+    return {"type": "BASIC", "body_parts": {"right": part}}
+
+
+def env_args_for(task: str) -> dict:
+    """Robomimic-style ``env_args`` for a task on robosuite 1.5 (low-dim observations, 20 Hz)."""
+    import robosuite
+
+    spec = task_spec(task)
+    kwargs = {
+        "robots": list(spec.robots),
+        "controller_configs": basic_controller_config(),
+        "has_renderer": False,
+        "has_offscreen_renderer": False,
+        "use_camera_obs": False,
+        "use_object_obs": True,
+        "ignore_done": True,
+        "reward_shaping": False,
+        "control_freq": CONTROL_HZ,
+        "lite_physics": True,
+    }
+    if spec.env_configuration:
+        kwargs["env_configuration"] = spec.env_configuration
+    return {"env_name": spec.env_name, "env_version": robosuite.__version__, "type": 1, "env_kwargs": kwargs}
+
+
+def make_env(env_args: dict, *, seed: int | None = None, render: bool = False):
+    """A robosuite environment as ``env_args`` describes it.
+
+    Parameters
+    ----------
+    env_args : robomimic env_args (``env_name``, ``env_kwargs``); 1.4-style controller configs
+        are converted.
+    seed : seed of the environment's initial-state randomisation (object placement, joint noise).
+    render : enable the offscreen renderer (for videos).
+    """
+    _quiet_robosuite()
+    import robosuite
+
+    task_of_env_args(env_args)
+    kwargs = copy.deepcopy(env_args.get("env_kwargs", {}))
+    controller = kwargs.pop("controller_configs", None) or basic_controller_config()
+    kwargs["controller_configs"] = convert_legacy_controller(controller)
+    if render:
+        kwargs.update(has_offscreen_renderer=True, use_camera_obs=False)
+    return robosuite.make(env_args["env_name"], seed=seed, **kwargs)
+
+
+def low_dim_obs(raw: dict) -> dict[str, np.ndarray]:
+    """Robomimic's low-dim observation dict from a robosuite one.
+
+    ``object-state`` becomes ``object``; every per-arm key (``robot0_eef_pos``, ...) is kept,
+    except the concatenated ``robotN_proprio-state``.
+    """
+    obs = {"object": np.asarray(raw["object-state"], dtype=np.float64)}
+    for key, value in raw.items():
+        if key.startswith("robot") and not key.endswith("proprio-state"):
+            obs[key] = np.asarray(value, dtype=np.float64)
+    return obs
+
+
+def sim_state(env) -> np.ndarray:
+    """The flattened MuJoCo state (time, qpos, qvel, ...) of the environment."""
+    return np.asarray(env.sim.get_state().flatten(), dtype=np.float64)
+
+
+def model_xml(env) -> str:
+    """The MJCF XML of the environment's current scene."""
+    return env.sim.model.get_xml()
+
+
+def restore(env, model_file: str, state: np.ndarray) -> dict[str, np.ndarray]:
+    """Load a recorded scene and state; return the low-dim observation there.
+
+    The scripted expert starts every demo through this same path, so a replay of its actions
+    from the recorded initial state reproduces the demo step for step.
+    """
+    env.reset()
+    env.reset_from_xml_string(env.edit_model_xml(model_file))
+    env.sim.reset()
+    env.sim.set_state_from_flattened(np.asarray(state))
+    env.sim.forward()
+    # robosuite computes relational observables (object-to-eef) from a cache that the first
+    # forced update fills; the second pass returns what env.step would have returned.
+    env._get_observations(force_update=True)
+    return low_dim_obs(env._get_observations(force_update=True))
+
+
+def is_success(env) -> bool:
+    """The environment's own success check."""
+    return bool(env._check_success())
+
+
+def replay_actions(env, model_file: str, initial_state: np.ndarray, actions: np.ndarray) -> bool:
+    """Replay actions from a recorded initial state; True if the task succeeds at any step."""
+    restore(env, model_file, initial_state)
+    for action in actions:
+        env.step(np.asarray(action))
+        if is_success(env):
+            return True
+    return False

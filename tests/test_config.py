@@ -1,0 +1,44 @@
+"""The configuration is validated before any job: unknown keys and bad values stop the run."""
+
+from __future__ import annotations
+
+import yaml
+
+from conftest import REPO
+from tsdpipe.config import config_errors, load_schema
+
+SCHEMA = load_schema(REPO / "schemas" / "config.schema.yaml")
+
+
+def test_shipped_configs_are_valid():
+    for path in [REPO / "config.yaml", *sorted((REPO / "configs").glob("*.yaml"))]:
+        assert config_errors(yaml.safe_load(path.read_text()), SCHEMA) == [], path
+
+
+def test_unknown_key_is_named_with_the_allowed_ones():
+    (problem,) = config_errors({"demos": {"n_demo": 3}}, SCHEMA)
+    assert "demos" in problem and "'n_demo'" in problem and "n_demos" in problem
+
+
+def test_bad_values_are_named():
+    problems = config_errors({"tasks": ["lift", "pour"], "demos": {"source": "web", "n_demos": 1}}, SCHEMA)
+    text = "\n".join(problems)
+    assert "tasks.1: 'pour' is not allowed" in text
+    assert "demos.source: 'web' is not allowed" in text
+    assert "demos.n_demos: 1 violates minimum 2" in text
+
+
+def test_snakemake_stops_before_any_job_and_fills_defaults(tmp_path, snakemake_run):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("demos:\n  n_demo: 3\n")
+    proc = snakemake_run(tmp_path, "-n", "--configfile", str(bad), check=False)
+    assert proc.returncode != 0
+    out = proc.stdout + proc.stderr
+    assert "unknown key(s) 'n_demo'" in out
+    assert "rule demos" not in out and not (tmp_path / "results").exists()
+
+    # A config that sets almost nothing gets every default from the schema.
+    minimal = tmp_path / "minimal.yaml"
+    minimal.write_text("tasks: [can]\n")
+    proc = snakemake_run(tmp_path, "-n", "--configfile", str(minimal), "--printshellcmds")
+    assert "--task can --n-demos 100 --seed 0" in proc.stdout

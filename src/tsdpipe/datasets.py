@@ -1,0 +1,415 @@
+"""The paper's datasets (section 4) from a task's demonstrations and TSD masks.
+
+Names
+-----
+``A`` / ``B``
+    the base subset (``a_fraction`` of the demos, drawn from a seed) / the full set.
+``3`` (full)
+    whole trajectories.
+``2`` (TSD-condensed)
+    every precise and agile frame (each salient interval widened by ``margin`` frames), plus
+    just enough transitional frames to reach the frame budget.
+``1`` (random)
+    the same trajectories and exactly as many frames as ``2``, in random contiguous chunks.
+``B2_no_agile`` / ``B2_no_precise``
+    ablations: ``B2`` built from the precise (agile) mask alone, same budget.
+
+How transitional frames are chosen for ``2``: by their distance in frames to the nearest
+salient frame of the same demo, nearest first (ties broken by a seeded shuffle). Salient
+intervals therefore grow outward evenly into their approach and departure motion — the context
+a policy needs to enter and leave a precise phase — and a demo's mid-transit frames, farthest
+from anything salient, are the first dropped. With the budget at the salient count
+(``budget_fraction: null``) nothing transitional is kept.
+
+Every kept contiguous run of frames (a *segment*) becomes its own demo, named contiguously
+``demo_0 ... demo_{N-1}``, with attrs ``source_demo``, ``source_start`` and ``source_end``
+(half-open frame range). Segments shorter than ``min_segment_frames`` are dropped and counted:
+a policy window over a 1-3 frame fragment is almost all padding. ``mask/train`` holds every
+segment; ``mask/valid`` the segments of a seeded ``valid_fraction`` of source demos (a
+monitoring subset: the paper trains on the whole set and its frame counts include everything).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy import ndimage
+
+from tsdpipe import robomimic_io
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """What one dataset keeps.
+
+    Attributes
+    ----------
+    name : dataset name in tables (``A1`` ... ``B3``, ablations).
+    subset : ``"A"`` (base subset) or ``"B"`` (all demos).
+    kind : ``"full"``, ``"tsd"`` (condensed) or ``"random"`` (matched to the ``tsd`` dataset
+        of the same subset and saliency classes).
+    use_precise, use_agile : which saliency classes count as salient.
+    """
+
+    name: str
+    subset: str
+    kind: str
+    use_precise: bool = True
+    use_agile: bool = True
+
+    @property
+    def matched_tsd(self) -> str:
+        """Name of the condensed dataset whose frame count a random baseline matches."""
+        return f"{self.subset}2"
+
+
+DATASETS: dict[str, DatasetSpec] = {
+    spec.name: spec
+    for spec in (
+        DatasetSpec("A1", "A", "random"),
+        DatasetSpec("A2", "A", "tsd"),
+        DatasetSpec("A3", "A", "full"),
+        DatasetSpec("B1", "B", "random"),
+        DatasetSpec("B2", "B", "tsd"),
+        DatasetSpec("B3", "B", "full"),
+        DatasetSpec("B2_no_agile", "B", "tsd", use_agile=False),
+        DatasetSpec("B2_no_precise", "B", "tsd", use_precise=False),
+    )
+}
+
+
+def dataset_spec(name: str) -> DatasetSpec:
+    try:
+        return DATASETS[name]
+    except KeyError:
+        raise ValueError(f"unknown dataset {name!r}; known: {sorted(DATASETS)}") from None
+
+
+@dataclass(frozen=True)
+class BuildParams:
+    """Parameters of every dataset of a task (config section ``datasets``).
+
+    Attributes
+    ----------
+    a_fraction : share of the demos in the base subset A (0, 1].
+    budget_fraction : frame budget of condensed datasets as a share of the full frame count of
+        the same subset; ``None`` keeps salient frames only.
+    margin : frames added on each side of every salient interval before budgeting.
+    chunk_frames : length of the random baseline's contiguous chunks (frames).
+    min_segment_frames : kept segments shorter than this are dropped (and counted).
+    valid_fraction : share of source demos whose segments form ``mask/valid``.
+    seed : seed of the subset draw, tie-breaking and random chunks.
+    """
+
+    a_fraction: float = 0.5
+    budget_fraction: float | None = 0.75
+    margin: int = 2
+    chunk_frames: int = 16
+    min_segment_frames: int = 4
+    valid_fraction: float = 0.1
+    seed: int = 0
+
+
+def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
+    """Sorted indices of the base subset A: ``round(a_fraction * n_demos)`` demos drawn from a seed."""
+    if not 0.0 < a_fraction <= 1.0:
+        raise ValueError(f"datasets.a_fraction must be in (0, 1], got {a_fraction}")
+    size = max(1, int(round(a_fraction * n_demos)))
+    rng = np.random.default_rng([seed, 0xA])
+    return np.sort(rng.choice(n_demos, size=size, replace=False))
+
+
+def dilate(mask: np.ndarray, margin: int) -> np.ndarray:
+    """Widen every True run of a 1-D mask by ``margin`` frames on each side."""
+    mask = np.asarray(mask, dtype=bool)
+    if margin <= 0 or not mask.any():
+        return mask.copy()
+    return ndimage.binary_dilation(mask, iterations=margin)
+
+
+def segments(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open ``(start, end)`` frame ranges of the True runs of a 1-D mask."""
+    padded = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
+
+
+def condense(salient: Sequence[np.ndarray], budget: int, seed: int) -> list[np.ndarray]:
+    """Keep every salient frame, then the transitional frames nearest to them, up to ``budget``.
+
+    Parameters
+    ----------
+    salient : one boolean (T_i,) mask per demo.
+    budget : total frames to keep; at least the number of salient frames.
+    seed : seed of the tie-breaking shuffle.
+    """
+    n_salient = int(sum(int(m.sum()) for m in salient))
+    if budget < n_salient:
+        raise ValueError(
+            f"datasets.budget_fraction gives a budget of {budget} frames, below the "
+            f"{n_salient} salient frames; raise it or set it to null (salient frames only)"
+        )
+    total = int(sum(len(m) for m in salient))
+    budget = min(budget, total)
+    # Distance (frames) of each transitional frame to the nearest salient one in its demo;
+    # demos without salient frames rank after every other demo's frames.
+    distance = []
+    for mask in salient:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.any():
+            distance.append(ndimage.distance_transform_edt(~mask))
+        else:
+            distance.append(np.full(len(mask), float(total)))
+    flat_distance = np.concatenate(distance)
+    tie_break = np.random.default_rng([seed, 0xC]).random(total)
+    order = np.lexsort((tie_break, flat_distance))  # salient frames (distance 0) come first
+    keep = np.zeros(total, dtype=bool)
+    keep[order[:budget]] = True
+    return np.split(keep, np.cumsum([len(m) for m in salient])[:-1])
+
+
+def random_chunks(lengths: Sequence[int], n_frames: int, chunk_frames: int, seed: int) -> list[np.ndarray]:
+    """Exactly ``n_frames`` frames in random contiguous chunks of ``chunk_frames``.
+
+    Each demo is cut into consecutive chunks at a random phase; chunks are drawn without
+    replacement across all demos and the last drawn chunk is trimmed to hit the count exactly.
+    """
+    total = int(sum(lengths))
+    if not 0 <= n_frames <= total:
+        raise ValueError(f"random baseline asks for {n_frames} frames of {total}")
+    if chunk_frames < 1:
+        raise ValueError(f"datasets.chunk_frames must be >= 1, got {chunk_frames}")
+    rng = np.random.default_rng([seed, 0xD])
+    chunks = []  # (demo, start, end)
+    for demo, length in enumerate(lengths):
+        phase = int(rng.integers(chunk_frames)) if length > chunk_frames else 0
+        starts = [0] + list(range(phase or chunk_frames, length, chunk_frames))
+        bounds = starts + [length]
+        chunks += [(demo, s, e) for s, e in zip(bounds[:-1], bounds[1:]) if e > s]
+    masks = [np.zeros(n, dtype=bool) for n in lengths]
+    remaining = n_frames
+    for index in rng.permutation(len(chunks)):
+        if remaining == 0:
+            break
+        demo, start, end = chunks[index]
+        end = min(end, start + remaining)
+        masks[demo][start:end] = True
+        remaining -= end - start
+    return masks
+
+
+def salient_masks(precise: Sequence[np.ndarray], agile: Sequence[np.ndarray], spec: DatasetSpec,
+                  margin: int) -> list[np.ndarray]:
+    """The salient frames of each demo for a dataset's saliency classes, widened by ``margin``."""
+    out = []
+    for p, a in zip(precise, agile):
+        mask = np.zeros(len(p), dtype=bool)
+        if spec.use_precise:
+            mask |= np.asarray(p, dtype=bool)
+        if spec.use_agile:
+            mask |= np.asarray(a, dtype=bool)
+        out.append(dilate(mask, margin))
+    return out
+
+
+def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.ndarray],
+               agile: Sequence[np.ndarray], params: BuildParams) -> list[np.ndarray]:
+    """Frames kept by a dataset, one mask per demo of its subset (masks given for that subset)."""
+    if spec.kind == "full":
+        return [np.ones(n, dtype=bool) for n in lengths]
+    if not any(np.asarray(m).any() for m in [*precise, *agile]):
+        raise ValueError(f"{spec.name}: the TSD masks are empty for every demo; nothing is salient")
+    tsd_spec = spec if spec.kind == "tsd" else dataset_spec(spec.matched_tsd)
+    salient = salient_masks(precise, agile, tsd_spec, params.margin)
+    if params.budget_fraction is None:
+        budget = int(sum(int(m.sum()) for m in salient))
+    else:
+        if not 0.0 < params.budget_fraction <= 1.0:
+            raise ValueError(f"datasets.budget_fraction must be in (0, 1] or null, got {params.budget_fraction}")
+        budget = int(round(params.budget_fraction * sum(lengths)))
+    condensed = condense(salient, budget, params.seed)
+    if spec.kind == "tsd":
+        return condensed
+    n_frames = int(sum(int(m.sum()) for m in condensed))
+    return random_chunks(lengths, n_frames, params.chunk_frames, params.seed)
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
+    dones = np.zeros(end - start, dtype=np.int64)
+    dones[-1] = 1
+    return robomimic_io.Demo(
+        actions=demo.actions[start:end],
+        states=demo.states[start:end],
+        obs={k: v[start:end] for k, v in demo.obs.items()},
+        next_obs={k: v[start:end] for k, v in demo.next_obs.items()},
+        rewards=demo.rewards[start:end],
+        dones=dones,
+        model_file=demo.model_file,
+        attrs={"source_demo": source, "source_start": start, "source_end": end},
+    )
+
+
+def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray], out: str | Path,
+                  *, params: BuildParams, file_attrs: dict) -> dict:
+    """Write the kept segments of the named source demos as a standalone Robomimic file.
+
+    Returns the frame-count row: source demos, segments, frames, dropped short segments.
+    """
+    env_args = robomimic_io.read_env_args(demo_file)
+    segments_out: list[robomimic_io.Demo] = []
+    sources: list[str] = []
+    dropped = 0
+    with robomimic_io.open_file(demo_file) as f:
+        for name, mask in zip(names, keep):
+            runs = segments(mask)
+            short = [r for r in runs if r[1] - r[0] < params.min_segment_frames]
+            dropped += len(short)
+            runs = [r for r in runs if r not in short]
+            if not runs:
+                continue
+            demo = robomimic_io.read_demo(f, name)
+            if len(mask) != demo.num_samples:
+                raise ValueError(f"{demo_file}: {name} has {demo.num_samples} samples but its mask {len(mask)}")
+            for start, end in runs:
+                segments_out.append(_slice_demo(demo, start, end, name))
+                sources.append(name)
+    if not segments_out:
+        raise ValueError(f"{out}: no segment of at least datasets.min_segment_frames="
+                         f"{params.min_segment_frames} frames is kept")
+    unique_sources = sorted(set(sources), key=robomimic_io.demo_index)
+    rng = np.random.default_rng([params.seed, 0xE])
+    n_valid = int(round(params.valid_fraction * len(unique_sources)))
+    valid_sources = set(rng.choice(unique_sources, size=n_valid, replace=False)) if n_valid else set()
+    seg_names = [f"demo_{i}" for i in range(len(segments_out))]
+    masks = {"train": seg_names, "valid": [n for n, s in zip(seg_names, sources) if s in valid_sources]}
+    robomimic_io.write_demos(out, segments_out, env_args, masks=masks, file_attrs=file_attrs)
+    return {
+        "demos": len(unique_sources),
+        "segments": len(segments_out),
+        "frames": int(sum(d.num_samples for d in segments_out)),
+        "dropped_segments": dropped,
+    }
+
+
+def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, out: str | Path,
+          params: BuildParams) -> dict:
+    """Build dataset ``name`` of a task; return its frame-count row.
+
+    The saliency file must have been computed from this very demo file (its recorded sha256 is
+    checked); full datasets (``A3``, ``B3``) need none.
+    """
+    spec = dataset_spec(name)
+    names = robomimic_io.list_demos(demo_file)
+    if not names:
+        raise ValueError(f"{demo_file}: no demos")
+    source_sha = file_sha256(demo_file)
+    with robomimic_io.open_file(demo_file) as f:
+        lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
+    if spec.kind == "full":
+        precise_all = agile_all = [np.zeros(n, dtype=bool) for n in lengths_all]
+        saliency_sha = ""
+    else:
+        if saliency_file is None:
+            raise ValueError(f"{name} needs a saliency file (--saliency)")
+        from tsd.saliency_file import read_masks
+
+        mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
+        if attrs.get("source_sha256") != source_sha:
+            raise ValueError(
+                f"{saliency_file} was computed from a different demo file than {demo_file} "
+                f"(source sha256 {attrs.get('source_sha256', '?')[:12]} != {source_sha[:12]}); rerun TSD"
+            )
+        if mask_names != names:
+            raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
+        saliency_sha = file_sha256(saliency_file)
+    chosen = np.arange(len(names)) if spec.subset == "B" else subset_indices(len(names), params.a_fraction, params.seed)
+    pick = lambda seq: [seq[i] for i in chosen]  # noqa: E731
+    keep = kept_masks(spec, pick(lengths_all), pick(precise_all), pick(agile_all), params)
+    file_attrs = {"dataset": name, "source_sha256": source_sha, "saliency_sha256": saliency_sha,
+                  "build_params": repr(params)}
+    row = write_dataset(demo_file, pick(names), keep, out, params=params, file_attrs=file_attrs)
+    return {"dataset": name, **row}
+
+
+def _cmd_build(args) -> None:
+    from tsdpipe.cli_util import write_json
+
+    params = BuildParams(
+        a_fraction=args.a_fraction,
+        budget_fraction=None if args.budget_fraction in ("null", "none") else float(args.budget_fraction),
+        margin=args.margin, chunk_frames=args.chunk_frames, min_segment_frames=args.min_segment_frames,
+        valid_fraction=args.valid_fraction, seed=args.seed,
+    )
+    row = build(args.demos, args.saliency, args.name, args.out, params)
+    row["task"] = args.task
+    write_json(args.row, row)
+    print(f"{args.task} {args.name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames")
+
+
+def _cmd_table(args) -> None:
+    import json
+
+    import pandas as pd
+
+    rows = [json.loads(Path(p).read_text()) for p in args.rows]
+    table = pd.DataFrame(rows)[["task", "dataset", "demos", "segments", "frames", "dropped_segments"]]
+    order = {n: i for i, n in enumerate(DATASETS)}
+    table = table.sort_values(["task", "dataset"], key=lambda c: c.map(order) if c.name == "dataset" else c)
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+    wide = table.pivot(index="task", columns="dataset", values="frames")
+    wide = wide[[c for c in DATASETS if c in wide.columns]]
+    Path(args.md).write_text(
+        "# Frames per dataset\n\nNumber of (observation, action) samples; one row per task.\n\n"
+        + wide.to_markdown() + "\n"
+    )
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m tsdpipe.datasets", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+    p = verbs.add_parser("build", help="build one dataset of a task")
+    p.add_argument("--task", required=True)
+    p.add_argument("--demos", type=Path, required=True)
+    p.add_argument("--saliency", type=Path, default=None)
+    p.add_argument("--name", required=True, choices=list(DATASETS))
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--row", type=Path, required=True, help="JSON frame-count row")
+    defaults = BuildParams()
+    p.add_argument("--a-fraction", type=float, default=defaults.a_fraction)
+    p.add_argument("--budget-fraction", default=str(defaults.budget_fraction), help="share of frames, or null")
+    p.add_argument("--margin", type=int, default=defaults.margin)
+    p.add_argument("--chunk-frames", type=int, default=defaults.chunk_frames)
+    p.add_argument("--min-segment-frames", type=int, default=defaults.min_segment_frames)
+    p.add_argument("--valid-fraction", type=float, default=defaults.valid_fraction)
+    p.add_argument("--seed", type=int, default=defaults.seed)
+    p.set_defaults(run=_cmd_build)
+    p = verbs.add_parser("table", help="frame-count table from build rows")
+    p.add_argument("rows", nargs="+")
+    p.add_argument("--csv", required=True)
+    p.add_argument("--md", required=True)
+    p.set_defaults(run=_cmd_table)
+    args = parser.parse_args(argv)
+    args.run(args)
+    return 0
+
+
+if __name__ == "__main__":
+    from tsdpipe.cli_util import run_cli
+
+    raise SystemExit(run_cli(main))

@@ -1,0 +1,72 @@
+"""Dataset builders: budgets, transitional-frame choice, random chunks, standalone files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tsdpipe import datasets as ds
+
+
+def test_segments_and_dilate():
+    mask = np.array([0, 1, 1, 0, 0, 1, 0, 0], dtype=bool)
+    assert ds.segments(mask) == [(1, 3), (5, 6)]
+    assert ds.segments(ds.dilate(mask, 1)) == [(0, 7)]
+    assert ds.segments(np.zeros(4, bool)) == []
+    assert ds.segments(np.ones(3, bool)) == [(0, 3)]
+
+
+def test_subset_is_seeded_and_sized():
+    a = ds.subset_indices(200, 0.5, seed=3)
+    assert len(a) == 100 and np.all(np.diff(a) > 0)
+    np.testing.assert_array_equal(a, ds.subset_indices(200, 0.5, seed=3))
+    assert not np.array_equal(a, ds.subset_indices(200, 0.5, seed=4))
+    with pytest.raises(ValueError, match="a_fraction"):
+        ds.subset_indices(10, 1.5, seed=0)
+
+
+def test_condense_keeps_salient_and_grows_outward_to_the_budget():
+    salient = [np.zeros(20, bool), np.zeros(10, bool)]
+    salient[0][8:10] = True
+    keep = ds.condense(salient, budget=6, seed=0)
+    assert sum(int(k.sum()) for k in keep) == 6
+    assert keep[0][8:10].all()
+    # the four transitional frames are the nearest ones: distance 1 then 2 on each side
+    assert ds.segments(keep[0]) == [(6, 12)]
+    assert not keep[1].any()  # the demo without salient frames comes last
+    with pytest.raises(ValueError, match="budget_fraction.*below the 2 salient"):
+        ds.condense(salient, budget=1, seed=0)
+
+
+def test_random_chunks_hit_the_count_exactly_and_are_contiguous():
+    lengths = [50, 37, 80]
+    masks = ds.random_chunks(lengths, 61, chunk_frames=8, seed=1)
+    assert sum(int(m.sum()) for m in masks) == 61
+    runs = [e - s for m in masks for s, e in ds.segments(m)]
+    assert max(runs) >= 8  # chunks, not scattered frames
+    again = ds.random_chunks(lengths, 61, chunk_frames=8, seed=1)
+    assert all(np.array_equal(a, b) for a, b in zip(masks, again))
+
+
+def test_random_baseline_matches_the_condensed_frame_count():
+    rng = np.random.default_rng(0)
+    lengths = [60, 70, 65]
+    precise = [rng.random(n) > 0.97 for n in lengths]
+    agile = [np.zeros(n, bool) for n in lengths]
+    params = ds.BuildParams(budget_fraction=0.5)
+    tsd_keep = ds.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
+    rnd_keep = ds.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
+    n = sum(int(m.sum()) for m in tsd_keep)
+    assert n == round(0.5 * sum(lengths)) == sum(int(m.sum()) for m in rnd_keep)
+    for p, k in zip(precise, tsd_keep):
+        assert k[ds.dilate(p, params.margin)].all()
+
+
+def test_empty_masks_and_bad_budget_are_clear_errors():
+    lengths = [10, 10]
+    empty = [np.zeros(10, bool)] * 2
+    with pytest.raises(ValueError, match="masks are empty"):
+        ds.kept_masks(ds.dataset_spec("B2"), lengths, empty, empty, ds.BuildParams())
+    some = [np.ones(10, bool), np.zeros(10, bool)]
+    with pytest.raises(ValueError, match="budget_fraction"):
+        ds.kept_masks(ds.dataset_spec("B2"), lengths, some, empty, ds.BuildParams(budget_fraction=0.2))

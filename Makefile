@@ -23,6 +23,9 @@ $(STAMP): pyproject.toml requirements.lock
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	@# robomimic 0.3.0 only for its SequenceDataset (compatibility tests): its own pins would pull
+	@# mujoco_py-era packages and a CUDA torch, so it is installed without dependencies.
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
 	@touch $@
 
 all: venv
@@ -39,7 +42,7 @@ lint: venv
 
 # Re-resolve the full dependency set after changing pyproject.toml (then commit the lock).
 lock: venv
-	$(VENV)/bin/python -m pip freeze --exclude-editable | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' > requirements.lock
+	$(VENV)/bin/python -m pip freeze --exclude-editable | grep -v '^robomimic==' | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' > requirements.lock
 
 clean-results:
 	rm -rf results/* figures/*

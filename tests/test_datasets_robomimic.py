@@ -1,0 +1,46 @@
+"""A built dataset is a standalone Robomimic file: robomimic's own SequenceDataset loads it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tsdpipe import datasets as ds
+from tsdpipe import robomimic_io as rio
+from test_robomimic_io import make_demo
+
+robomimic_dataset = pytest.importorskip("robomimic.utils.dataset", reason="robomimic 0.3.0 (make venv installs it)")
+ObsUtils = pytest.importorskip("robomimic.utils.obs_utils")
+
+
+def test_segments_load_in_robomimic_sequence_dataset(tmp_path):
+    demo_file = tmp_path / "demos.hdf5"
+    rio.write_demos(demo_file, [make_demo(n, seed=n) for n in (30, 25, 40)], {"env_name": "Lift", "type": 1, "env_kwargs": {}})
+    keep = [np.zeros(30, bool), np.zeros(25, bool), np.ones(40, bool)]
+    keep[0][3:12] = True
+    keep[0][20:28] = True
+    keep[1][5:7] = True  # shorter than min_segment_frames: dropped and counted
+    out = tmp_path / "B2.hdf5"
+    params = ds.BuildParams(min_segment_frames=4, valid_fraction=0.34)
+    row = ds.write_dataset(demo_file, ["demo_0", "demo_1", "demo_2"], keep, out, params=params, file_attrs={})
+    assert row == {"demos": 2, "segments": 3, "frames": 9 + 8 + 40, "dropped_segments": 1}
+    assert rio.list_demos(out) == ["demo_0", "demo_1", "demo_2"]
+    assert rio.total_samples(out) == row["frames"]
+
+    ObsUtils.initialize_obs_modality_mapping_from_dict({"low_dim": ["robot0_eef_pos", "object"]})
+    dataset = robomimic_dataset.SequenceDataset(
+        hdf5_path=str(out), obs_keys=("robot0_eef_pos", "object"), dataset_keys=("actions", "rewards", "dones"),
+        seq_length=4, frame_stack=1, pad_seq_length=True, filter_by_attribute="train", hdf5_cache_mode=None,
+    )
+    assert len(dataset) == row["frames"]
+    sample = dataset[0]
+    assert sample["actions"].shape == (4, 7) and sample["obs"]["object"].shape == (4, 10)
+    # segment demo_1 is frames 20..28 of source demo_0: its first action is source frame 20
+    with rio.open_file(out) as f:
+        seg = rio.read_demo(f, "demo_1")
+        source = rio.read_demo(rio.open_file(demo_file), "demo_0")
+    assert (seg.attrs["source_demo"], seg.attrs["source_start"], seg.attrs["source_end"]) == ("demo_0", 20, 28)
+    np.testing.assert_array_equal(seg.actions, source.actions[20:28])
+    np.testing.assert_array_equal(seg.next_obs["object"], source.next_obs["object"][20:28])
+    assert seg.dones[-1] == 1 and seg.dones[:-1].sum() == 0
+    assert set(rio.read_mask(out, "valid")) <= set(rio.read_mask(out, "train"))

@@ -10,13 +10,14 @@ from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
-from tsdpipe.config import config_errors, load_schema
+from tsdpipe.config import coerce_strings, config_errors, load_schema
 
 REPO = Path(workflow.basedir)
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
 # Stop before any job on an unknown key or a bad value, with one line per problem; then let
 # Snakemake's validation fill the defaults.
+coerce_strings(config, load_schema(SCHEMA))
 _config_problems = config_errors(config, load_schema(SCHEMA))
 if _config_problems:
     raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))

@@ -42,3 +42,15 @@ def test_snakemake_stops_before_any_job_and_fills_defaults(tmp_path, snakemake_r
     minimal.write_text("tasks: [can]\n")
     proc = snakemake_run(tmp_path, "-n", "--configfile", str(minimal), "--printshellcmds")
     assert "--task can --n-demos 100 --seed 0" in proc.stdout
+
+
+def test_command_line_strings_become_the_types_the_schema_wants():
+    from tsdpipe.config import coerce_strings
+
+    config = {"demos": {"n_demos": "5", "source": "scripted", "robomimic": {"base_url": "7"}}, "tasks": ["lift"]}
+    coerce_strings(config, SCHEMA)
+    # integers become integers; a string-typed key stays a string
+    assert config["demos"]["n_demos"] == 5 and config["demos"]["robomimic"]["base_url"] == "7"
+    bad = {"demos": {"n_demos": "five"}}
+    coerce_strings(bad, SCHEMA)
+    assert config_errors(bad, SCHEMA) == ["demos.n_demos: 'five' should be of type integer"]

@@ -37,6 +37,40 @@ def _describe(error: jsonschema.ValidationError) -> str:
     return f"{where}: {error.message}"
 
 
+def _parse_scalar(text: str, types: list[str]):
+    """The value a command-line string stands for, if the schema wants a non-string type."""
+    if "string" in types:
+        return text
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    wanted = {"integer": int, "number": (int, float), "boolean": bool, "null": type(None)}
+    ok = any(isinstance(value, wanted[t]) and not (t != "boolean" and isinstance(value, bool))
+             for t in types if t in wanted)
+    return value if ok else text
+
+
+def coerce_strings(config, schema: dict):
+    """Turn strings into the numbers/booleans/nulls the schema asks for, in place.
+
+    ``snakemake --config demos='{n_demos: 5}'`` delivers nested values as strings; this makes
+    them what a YAML config file would have given.
+    """
+    types = schema.get("type", [])
+    types = [types] if isinstance(types, str) else list(types)
+    if isinstance(config, dict):
+        for key, sub in schema.get("properties", {}).items():
+            if key in config:
+                config[key] = coerce_strings(config[key], sub)
+        return config
+    if isinstance(config, list) and "items" in schema:
+        return [coerce_strings(item, schema["items"]) for item in config]
+    if isinstance(config, str):
+        return _parse_scalar(config, types)
+    return config
+
+
 def config_errors(config: dict, schema: dict) -> list[str]:
     """One line per violation of the schema, e.g. ``demos: unknown key(s) 'n_demo'; allowed: ...``."""
     validator = jsonschema.Draft202012Validator(schema)

@@ -31,7 +31,6 @@ monitoring subset: the paper trains on the whole set and its frame counts includ
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -40,6 +39,7 @@ import numpy as np
 from scipy import ndimage
 
 from tsdpipe import robomimic_io
+from tsdpipe.download import sha256_of
 
 
 @dataclass(frozen=True)
@@ -238,14 +238,6 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
     return random_chunks(lengths, n_frames, params.chunk_frames, params.seed)
 
 
-def file_sha256(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
     dones = np.zeros(end - start, dtype=np.int64)
     dones[-1] = 1
@@ -314,7 +306,7 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
     names = robomimic_io.list_demos(demo_file)
     if not names:
         raise ValueError(f"{demo_file}: no demos")
-    source_sha = file_sha256(demo_file)
+    source_sha = sha256_of(demo_file)
     with robomimic_io.open_file(demo_file) as f:
         lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
     if spec.kind == "full":
@@ -333,7 +325,7 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
             )
         if mask_names != names:
             raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
-        saliency_sha = file_sha256(saliency_file)
+        saliency_sha = sha256_of(saliency_file)
     chosen = np.arange(len(names)) if spec.subset == "B" else subset_indices(len(names), params.a_fraction, params.seed)
     pick = lambda seq: [seq[i] for i in chosen]  # noqa: E731
     keep = kept_masks(spec, pick(lengths_all), pick(precise_all), pick(agile_all), params)

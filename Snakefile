@@ -10,10 +10,14 @@ configfile: os.path.join(workflow.basedir, "config.yaml")
 
 include: "rules/common.smk"
 include: "rules/demos.smk"
+include: "rules/tsd.smk"
+include: "rules/datasets.smk"
 
 
 rule all:
     """Everything the configuration describes."""
     input:
         demo_targets(),
+        tsd_targets(),
+        dataset_targets(),
     default_target: True

@@ -2,6 +2,7 @@
 # official hosts. Needs network access (see README, "Downloaded data").
 tasks: [lift, can, square, tool_hang, transport]
 results_dir: results/paper
+figures_dir: figures/paper
 
 demos:
   source: robomimic

@@ -56,8 +56,56 @@ def result(*parts):
     return str(Path(RESULTS, *parts))
 
 
+def figure(*parts):
+    """A path under the figures folder."""
+    return str(Path(config["figures_dir"], *parts))
+
+
 def log_path(*parts):
     return str(Path(RESULTS, "logs", *parts))
+
+
+TSD_FIGURES = ("trajectories", "entropy", "centripetal")
+DATASET_NAMES = config["datasets"]["names"]
+FULL_DATASETS = ("A3", "B3")
+
+
+def tsd_options():
+    """Command-line options of `python -m tsd detect` from the config's tsd section."""
+    options = ["--orientation"] if config["tsd"]["orientation"] else []
+    options += [f"--set {key}={value}" for key, value in sorted(config["tsd"]["params"].items())]
+    return " ".join(options)
+
+
+def dataset_options():
+    """Command-line options of `python -m tsdpipe.datasets build` from the datasets section."""
+    section = config["datasets"]
+    keys = ("a_fraction", "budget_fraction", "margin", "chunk_frames", "min_segment_frames",
+            "valid_fraction", "seed")
+    return " ".join(
+        f"--{key.replace('_', '-')} {'null' if section[key] is None else section[key]}" for key in keys
+    )
+
+
+def dataset_inputs(wildcards):
+    """A dataset's inputs: the demos, plus the TSD masks unless it keeps whole trajectories."""
+    inputs = {"demos": result(wildcards.task, "demos.hdf5")}
+    if wildcards.name not in FULL_DATASETS:
+        inputs["saliency"] = result(wildcards.task, "saliency.h5")
+    return inputs
+
+
+def tsd_targets():
+    return expand(result("{task}", "saliency.h5"), task=TASKS) + expand(
+        figure("{task}", "tsd_{name}.{ext}"), task=TASKS, name=TSD_FIGURES, ext=("png", "pdf")
+    )
+
+
+def dataset_targets():
+    return expand(result("{task}", "datasets", "{name}.hdf5"), task=TASKS, name=DATASET_NAMES) + [
+        result("tables", "frames.csv"),
+        result("tables", "frames.md"),
+    ]
 
 
 def demo_targets():

@@ -18,6 +18,10 @@ properties:
     description: Folder of every pipeline artifact (relative to the working directory).
     type: string
     default: results
+  figures_dir:
+    description: Folder of every figure (PNG and PDF).
+    type: string
+    default: figures
   demos:
     description: Demonstration source (stage 1).
     type: object
@@ -62,3 +66,69 @@ properties:
             description: Where downloaded files and their lock file (sizes, sha256) live.
             type: string
             default: data/robomimic
+  tsd:
+    description: Trajectory Saliency Detector (stage 2).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      orientation:
+        description: Use end-effector quaternions in the DTW distance (with params.orientation_weight_m_per_rad > 0).
+        type: boolean
+        default: false
+      params:
+        description: TSDConfig fields to override (see src/tsd/config.py for names, units and defaults).
+        type: object
+        default: {}
+  datasets:
+    description: Datasets built from demos and TSD masks (stage 3).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      names:
+        description: Datasets to build per task.
+        type: array
+        uniqueItems: true
+        items:
+          type: string
+          enum: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
+        default: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
+      a_fraction:
+        description: Share of the demos in the base subset A.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.5
+      budget_fraction:
+        description: Frame budget of TSD-condensed datasets as a share of the full frame count; null keeps salient frames only.
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.75
+      margin:
+        description: Frames added on each side of every salient interval (frames).
+        type: integer
+        minimum: 0
+        default: 2
+      chunk_frames:
+        description: Length of the random baseline's contiguous chunks (frames).
+        type: integer
+        minimum: 1
+        default: 16
+      min_segment_frames:
+        description: Kept segments shorter than this are dropped and counted (frames).
+        type: integer
+        minimum: 1
+        default: 4
+      valid_fraction:
+        description: Share of source demos whose segments form mask/valid (a monitoring subset of mask/train).
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.1
+      seed:
+        description: Seed of the subset draw, tie-breaking and random chunks.
+        type: integer
+        minimum: 0
+        default: 0

@@ -29,6 +29,8 @@ def test_condense_keeps_salient_and_grows_outward_to_the_budget():
     salient = [np.zeros(20, bool), np.zeros(10, bool)]
     salient[0][8:10] = True
     keep = ds.condense(salient, budget=6, seed=0)
+    grown = ds.condense(salient, budget=26, seed=0)
+    assert ds.segments(grown[1]) == [(2, 8)]  # a demo with nothing salient gives one central run
     assert sum(int(k.sum()) for k in keep) == 6
     assert keep[0][8:10].all()
     # the four transitional frames are the nearest ones: distance 1 then 2 on each side
@@ -54,12 +56,25 @@ def test_random_baseline_matches_the_condensed_frame_count():
     precise = [rng.random(n) > 0.97 for n in lengths]
     agile = [np.zeros(n, bool) for n in lengths]
     params = ds.BuildParams(budget_fraction=0.5)
-    tsd_keep = ds.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
-    rnd_keep = ds.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
+    tsd_keep, _ = ds.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
+    rnd_keep, _ = ds.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
     n = sum(int(m.sum()) for m in tsd_keep)
     assert n == round(0.5 * sum(lengths)) == sum(int(m.sum()) for m in rnd_keep)
     for p, k in zip(precise, tsd_keep):
         assert k[ds.dilate(p, params.margin)].all()
+    assert min(e - s for m in [*tsd_keep, *rnd_keep] for s, e in ds.segments(m)) >= params.min_segment_frames
+
+
+def test_random_chunks_owe_no_short_run():
+    for seed in range(20):
+        masks = ds.random_chunks([23, 41, 17, 64], 77, chunk_frames=10, seed=seed, min_frames=4)
+        assert sum(int(m.sum()) for m in masks) == 77
+        assert min(e - s for m in masks for s, e in ds.segments(m)) >= 4
+
+
+def test_drop_short_runs_counts_what_it_drops():
+    masks, dropped = ds.drop_short_runs([np.array([1, 0, 1, 1, 1, 1, 0, 1, 1], bool)], 3)
+    assert dropped == 2 and ds.segments(masks[0]) == [(2, 6)]
 
 
 def test_empty_masks_and_bad_budget_are_clear_errors():

@@ -155,15 +155,16 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int) -> list[np.n
         )
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
-    # Distance (frames) of each transitional frame to the nearest salient one in its demo;
-    # demos without salient frames rank after every other demo's frames.
+    # Distance (frames) of each transitional frame to the nearest salient one in its demo.
+    # Demos without salient frames rank after every other demo's frames, growing from their
+    # middle frame so that what they contribute is one contiguous run.
     distance = []
     for mask in salient:
         mask = np.asarray(mask, dtype=bool)
         if mask.any():
             distance.append(ndimage.distance_transform_edt(~mask))
         else:
-            distance.append(np.full(len(mask), float(total)))
+            distance.append(total + np.abs(np.arange(len(mask)) - (len(mask) - 1) / 2))
     flat_distance = np.concatenate(distance)
     tie_break = np.random.default_rng([seed, 0xC]).random(total)
     order = np.lexsort((tie_break, flat_distance))  # salient frames (distance 0) come first
@@ -172,11 +173,14 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int) -> list[np.n
     return np.split(keep, np.cumsum([len(m) for m in salient])[:-1])
 
 
-def random_chunks(lengths: Sequence[int], n_frames: int, chunk_frames: int, seed: int) -> list[np.ndarray]:
-    """Exactly ``n_frames`` frames in random contiguous chunks of ``chunk_frames``.
+def random_chunks(lengths: Sequence[int], n_frames: int, chunk_frames: int, seed: int,
+                  min_frames: int = 1) -> list[np.ndarray]:
+    """Exactly ``n_frames`` frames in random contiguous chunks of about ``chunk_frames``.
 
-    Each demo is cut into consecutive chunks at a random phase; chunks are drawn without
-    replacement across all demos and the last drawn chunk is trimmed to hit the count exactly.
+    Each demo is cut into consecutive chunks at a random phase; chunks of at least
+    ``min_frames`` are drawn without replacement across all demos while they fit the count.
+    The rest (less than one chunk) lengthens chosen runs into free neighbouring frames, so no
+    kept run is shorter than ``min_frames`` and the count is exact.
     """
     total = int(sum(lengths))
     if not 0 <= n_frames <= total:
@@ -187,19 +191,43 @@ def random_chunks(lengths: Sequence[int], n_frames: int, chunk_frames: int, seed
     chunks = []  # (demo, start, end)
     for demo, length in enumerate(lengths):
         phase = int(rng.integers(chunk_frames)) if length > chunk_frames else 0
-        starts = [0] + list(range(phase or chunk_frames, length, chunk_frames))
-        bounds = starts + [length]
-        chunks += [(demo, s, e) for s, e in zip(bounds[:-1], bounds[1:]) if e > s]
+        bounds = sorted({0, *range(phase, length, chunk_frames), length})
+        chunks += [(demo, s, e) for s, e in zip(bounds[:-1], bounds[1:]) if e - s >= min(min_frames, chunk_frames)]
     masks = [np.zeros(n, dtype=bool) for n in lengths]
     remaining = n_frames
     for index in rng.permutation(len(chunks)):
-        if remaining == 0:
-            break
         demo, start, end = chunks[index]
-        end = min(end, start + remaining)
-        masks[demo][start:end] = True
-        remaining -= end - start
+        if end - start <= remaining:
+            masks[demo][start:end] = True
+            remaining -= end - start
+    # Lengthen kept runs (random order, alternating sides) by the frames still owed.
+    while remaining > 0:
+        grown = False
+        for demo in rng.permutation(len(masks)):
+            for start, end in segments(masks[demo]):
+                for frame in (end, start - 1):
+                    if remaining and 0 <= frame < len(masks[demo]) and not masks[demo][frame]:
+                        masks[demo][frame] = True
+                        remaining -= 1
+                        grown = True
+        if not grown:  # nothing kept yet: start a run at a random frame
+            demo = int(rng.integers(len(masks)))
+            masks[demo][int(rng.integers(len(masks[demo])))] = True
+            remaining -= 1
     return masks
+
+
+def drop_short_runs(masks: Sequence[np.ndarray], min_frames: int) -> tuple[list[np.ndarray], int]:
+    """Clear every True run shorter than ``min_frames``; return the masks and the count dropped."""
+    out, dropped = [], 0
+    for mask in masks:
+        mask = np.array(mask, dtype=bool)
+        for start, end in segments(mask):
+            if end - start < min_frames:
+                mask[start:end] = False
+                dropped += 1
+        out.append(mask)
+    return out, dropped
 
 
 def salient_masks(precise: Sequence[np.ndarray], agile: Sequence[np.ndarray], spec: DatasetSpec,
@@ -217,10 +245,14 @@ def salient_masks(precise: Sequence[np.ndarray], agile: Sequence[np.ndarray], sp
 
 
 def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.ndarray],
-               agile: Sequence[np.ndarray], params: BuildParams) -> list[np.ndarray]:
-    """Frames kept by a dataset, one mask per demo of its subset (masks given for that subset)."""
+               agile: Sequence[np.ndarray], params: BuildParams) -> tuple[list[np.ndarray], int]:
+    """Frames kept by a dataset, one mask per demo of its subset (masks given for that subset).
+
+    Returns the masks and the number of runs shorter than ``params.min_segment_frames`` that
+    were dropped. A random baseline matches its condensed dataset's count after that drop.
+    """
     if spec.kind == "full":
-        return [np.ones(n, dtype=bool) for n in lengths]
+        return drop_short_runs([np.ones(n, dtype=bool) for n in lengths], params.min_segment_frames)
     if not any(np.asarray(m).any() for m in [*precise, *agile]):
         raise ValueError(f"{spec.name}: the TSD masks are empty for every demo; nothing is salient")
     tsd_spec = spec if spec.kind == "tsd" else dataset_spec(spec.matched_tsd)
@@ -231,11 +263,11 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
         if not 0.0 < params.budget_fraction <= 1.0:
             raise ValueError(f"datasets.budget_fraction must be in (0, 1] or null, got {params.budget_fraction}")
         budget = int(round(params.budget_fraction * sum(lengths)))
-    condensed = condense(salient, budget, params.seed)
+    condensed, dropped = drop_short_runs(condense(salient, budget, params.seed), params.min_segment_frames)
     if spec.kind == "tsd":
-        return condensed
+        return condensed, dropped
     n_frames = int(sum(int(m.sum()) for m in condensed))
-    return random_chunks(lengths, n_frames, params.chunk_frames, params.seed)
+    return random_chunks(lengths, n_frames, params.chunk_frames, params.seed, params.min_segment_frames), 0
 
 
 def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
@@ -254,21 +286,18 @@ def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> r
 
 
 def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray], out: str | Path,
-                  *, params: BuildParams, file_attrs: dict) -> dict:
+                  *, params: BuildParams, file_attrs: dict, dropped: int = 0) -> dict:
     """Write the kept segments of the named source demos as a standalone Robomimic file.
 
+    ``dropped`` is the number of short runs already removed from ``keep`` (reported in the row).
     Returns the frame-count row: source demos, segments, frames, dropped short segments.
     """
     env_args = robomimic_io.read_env_args(demo_file)
     segments_out: list[robomimic_io.Demo] = []
     sources: list[str] = []
-    dropped = 0
     with robomimic_io.open_file(demo_file) as f:
         for name, mask in zip(names, keep):
             runs = segments(mask)
-            short = [r for r in runs if r[1] - r[0] < params.min_segment_frames]
-            dropped += len(short)
-            runs = [r for r in runs if r not in short]
             if not runs:
                 continue
             demo = robomimic_io.read_demo(f, name)
@@ -328,10 +357,10 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
         saliency_sha = sha256_of(saliency_file)
     chosen = np.arange(len(names)) if spec.subset == "B" else subset_indices(len(names), params.a_fraction, params.seed)
     pick = lambda seq: [seq[i] for i in chosen]  # noqa: E731
-    keep = kept_masks(spec, pick(lengths_all), pick(precise_all), pick(agile_all), params)
+    keep, dropped = kept_masks(spec, pick(lengths_all), pick(precise_all), pick(agile_all), params)
     file_attrs = {"dataset": name, "source_sha256": source_sha, "saliency_sha256": saliency_sha,
                   "build_params": repr(params)}
-    row = write_dataset(demo_file, pick(names), keep, out, params=params, file_attrs=file_attrs)
+    row = write_dataset(demo_file, pick(names), keep, out, params=params, file_attrs=file_attrs, dropped=dropped)
     return {"dataset": name, **row}
 
 

@@ -1,0 +1,47 @@
+# Stage 2: the Trajectory Saliency Detector per task: masks + curves, and the saliency figures.
+
+TSD_CODE = code_digest("src/tsd", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py")
+
+
+rule tsd_detect:
+    """Precise and agile masks of every demo, with the curves behind them."""
+    input:
+        result("{task}", "demos.hdf5"),
+    output:
+        saliency=result("{task}", "saliency.h5"),
+        summary=result("{task}", "saliency.json"),
+    params:
+        task="{task}",
+        options=tsd_options(),
+        code=TSD_CODE,
+    log:
+        log_path("{task}", "tsd_detect.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    cache: True
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "python -m tsd detect {input} --out {output.saliency} --summary {output.summary}"
+        " {params.options} 2> {log}"
+
+
+rule tsd_figures:
+    """3-D trajectories by label, entropy valleys, centripetal-acceleration peaks."""
+    input:
+        saliency=result("{task}", "saliency.h5"),
+        demos=result("{task}", "demos.hdf5"),
+    output:
+        multiext(figure("{task}", "tsd_"), *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")]),
+    params:
+        prefix=lambda wildcards, output: output[0].removesuffix(f"{TSD_FIGURES[0]}.png"),
+    log:
+        log_path("{task}", "tsd_figures.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    shell:
+        "python -m tsd plot {input.saliency} --demos {input.demos} --prefix {params.prefix}"
+        " --title {wildcards.task} 2> {log}"

@@ -1,0 +1,164 @@
+"""``python -m tsd``: the detector on Robomimic demonstration files.
+
+Verbs
+-----
+detect  masks and curves of every demo -> saliency file (tsd.saliency_file)
+plot    the task's saliency figures (trajectories, entropy valleys, v²κ peaks), PNG and PDF
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import yaml
+
+from tsd.config import TSDConfig
+
+
+def parse_overrides(items: Sequence[str]) -> dict:
+    """``key=value`` strings (YAML values) to a dict; a malformed item is named."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def make_config(path: Path | None, overrides: dict) -> TSDConfig:
+    """TSDConfig from an optional YAML mapping plus overrides; unknown keys are named."""
+    values = {}
+    if path is not None:
+        loaded = yaml.safe_load(Path(path).read_text()) or {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{path}: expected a mapping of TSDConfig fields")
+        values.update(loaded)
+    values.update(overrides)
+    known = {f.name for f in dataclasses.fields(TSDConfig)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"unknown TSD parameter(s) {unknown}; known: {sorted(known)}")
+    return TSDConfig(**values)
+
+
+def arm_prefixes(demo_file: Path) -> list[str]:
+    """Observation prefixes of the arms in a file: robot0_, robot1_, ... (those with eef_pos)."""
+    from tsdpipe import robomimic_io
+
+    names = robomimic_io.list_demos(demo_file)
+    if not names:
+        raise ValueError(f"{demo_file}: no demos")
+    with robomimic_io.open_file(demo_file) as f:
+        obs = f["data"][names[0]].get("obs")
+        keys = sorted(obs.keys()) if obs is not None else []
+    arms = [k[: -len("eef_pos")] for k in keys if k.startswith("robot") and k.endswith("_eef_pos")]
+    if not arms:
+        raise KeyError(f"{demo_file}: data/{names[0]}/obs has no robot*_eef_pos key (end-effector positions)")
+    return arms
+
+
+def _cmd_detect(args: argparse.Namespace) -> None:
+    from tsd.detect import detect
+    from tsd.saliency_file import write_saliency
+    from tsdpipe import robomimic_io
+    from tsdpipe.download import sha256_of
+
+    config = make_config(args.config, parse_overrides(args.set))
+    names = robomimic_io.list_demos(args.input)
+    env_args = robomimic_io.read_env_args(args.input)
+    hz = float(env_args.get("env_kwargs", {}).get("control_freq", args.hz))
+    start = time.perf_counter()
+    per_arm = {}
+    for arm in arm_prefixes(args.input):
+        positions = robomimic_io.read_obs_key(args.input, f"{arm}eef_pos")
+        quats = robomimic_io.read_obs_key(args.input, f"{arm}eef_quat") if args.orientation else None
+        per_arm[arm.rstrip("_")] = detect(positions, hz=hz, orientations=quats, config=config)
+    seconds = time.perf_counter() - start
+    write_saliency(args.out, names, per_arm, source_file=str(args.input),
+                   source_sha256=sha256_of(args.input), hz=hz)
+    precise = sum(int(m.sum()) for s in per_arm.values() for m in s.precise)
+    agile = sum(int(m.sum()) for s in per_arm.values() for m in s.agile)
+    total = sum(len(m) for s in per_arm.values() for m in s.precise)
+    summary = {"demos": len(names), "arms": list(per_arm), "frames": total // len(per_arm),
+               "precise_share": precise / total, "agile_share": agile / total, "detect_s": round(seconds, 3)}
+    if args.summary:
+        args.summary.parent.mkdir(parents=True, exist_ok=True)
+        args.summary.write_text(json.dumps(summary, indent=2) + "\n")
+    print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+
+
+FIGURES = ("trajectories", "entropy", "centripetal")
+
+
+def _cmd_plot(args: argparse.Namespace) -> None:
+    from tsd import plots
+    from tsd.saliency_file import read_arm, read_masks
+    from tsdpipe import robomimic_io
+
+    names, _, _, attrs = read_masks(args.saliency)
+    hz = float(attrs["hz"])
+    title = args.title or Path(args.demos).parent.name
+    arms = {arm: read_arm(args.saliency, arm) for arm in json.loads(attrs["arms"])}
+    paths, entropy, centripetal = {}, {}, []
+    for arm, data in arms.items():
+        positions = robomimic_io.read_obs_key(args.demos, f"{arm}_eef_pos")
+        demos = data["demos"]
+        paths[arm] = (positions, [demos[n]["precise"].astype(bool) for n in names],
+                      [demos[n]["agile"].astype(bool) for n in names])
+        entropy[arm] = (data["curves"], float(data["attrs"]["valley_threshold"]))
+        # the reference demo and the demos with the most agile frames show the peaks best
+        ranked = sorted(names, key=lambda n: -int(demos[n]["agile"].sum()))
+        shown = list(dict.fromkeys([str(data["attrs"]["reference_demo"]), *ranked]))[: max(2, 4 // len(arms))]
+        prefix = f"{arm} " if len(arms) > 1 else ""
+        centripetal += [(f"{prefix}{n}", demos[n]) for n in shown]
+    Path(args.prefix).parent.mkdir(parents=True, exist_ok=True)
+    figures = {
+        "trajectories": plots.plot_trajectories(paths, title=title, max_demos=args.max_demos),
+        "entropy": plots.plot_entropy(entropy, hz, title=title),
+        "centripetal": plots.plot_centripetal(centripetal, hz, title=title),
+    }
+    for name in FIGURES:
+        plots.save(figures[name], f"{args.prefix}{name}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m tsd", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+    p = verbs.add_parser("detect", help="masks and curves of a Robomimic demo file")
+    p.add_argument("input", type=Path, help="Robomimic HDF5 (obs/robot*_eef_pos)")
+    p.add_argument("--out", type=Path, required=True, help="saliency file (HDF5)")
+    p.add_argument("--orientation", action="store_true",
+                   help="use robot*_eef_quat in the DTW distance (needs orientation_weight_m_per_rad > 0)")
+    p.add_argument("--config", type=Path, default=None, help="YAML mapping of TSDConfig fields")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a TSDConfig field")
+    p.add_argument("--hz", type=float, default=20.0, help="sampling rate if env_args has no control_freq")
+    p.add_argument("--summary", type=Path, default=None, help="JSON of label shares and timing")
+    p.set_defaults(run=_cmd_detect)
+    p = verbs.add_parser("plot", help="saliency figures of a task")
+    p.add_argument("saliency", type=Path)
+    p.add_argument("--demos", type=Path, required=True, help="the demo file the saliency came from")
+    p.add_argument("--prefix", required=True, help="path prefix: writes <prefix>trajectories.png|pdf, ...")
+    p.add_argument("--title", default=None)
+    p.add_argument("--max-demos", type=int, default=30)
+    p.set_defaults(run=_cmd_plot)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    args.run(args)
+    return 0
+
+
+if __name__ == "__main__":
+    from tsdpipe.cli_util import run_cli
+
+    sys.exit(run_cli(main))

@@ -1,0 +1,257 @@
+"""Agile segments: geometric key points (RDP + tortuosity) that coincide with centripetal-acceleration peaks.
+
+Per demo (paper section 3, "Agile-segment detection"):
+
+1. kinematics from Savitzky-Golay derivatives (smoothing and differentiation
+   in one least-squares fit, so noise is not amplified twice): velocity
+   ``v`` (m/s), acceleration ``a`` (m/s^2), speed ``|v|``, curvature
+   ``kappa = |v x a| / |v|^3`` (1/m) and centripetal acceleration
+   ``v^2 kappa = |v x a| / |v|`` (m/s^2).  At pause points (speed below
+   ``pause_speed_mps``) curvature is undefined and both are set to 0;
+2. pause points are removed and the remaining path is simplified with
+   Ramer-Douglas-Peucker (distance to the *segment*, iterative);
+3. tortuosity of each key point = path length over the ``tortuosity_span_segments``
+   simplified segments on each side / the chord of that span; key points with tortuosity at least
+   ``tortuosity_threshold`` are geometric key points (they "vote");
+4. peaks of ``v^2 kappa`` with an adaptive height ``max(floor,
+   median + c * 1.4826 MAD)`` (scipy.signal.find_peaks); each peak's interval
+   is its width at ``peak_rel_height`` of the prominence;
+5. a peak interval containing a geometric key point (within
+   ``keypoint_tolerance_frames``) is agile.
+
+So a curve taken slowly (key points, no peak) and a fast straight move (speed,
+no curvature, no key point) are both not agile.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy.signal import find_peaks, peak_widths
+
+try:
+    from numba import njit
+except ImportError as exc:  # pragma: no cover
+    raise ImportError("tsd.agile needs numba for its compiled RDP kernel (pip install numba)") from exc
+
+
+def kinematics(positions: np.ndarray, hz: float, window: int = 9, polyorder: int = 3,
+               pause_speed_mps: float = 0.02):
+    """Smoothed velocity, acceleration, speed, curvature and centripetal acceleration.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (T, 3)
+        Positions in metres, sampled at ``hz``.
+    hz : float
+        Sampling rate (Hz).
+    window, polyorder : int
+        Savitzky-Golay window (frames, odd, <= T) and polynomial order.
+    pause_speed_mps : float
+        Below this speed (m/s) curvature and centripetal acceleration are 0.
+
+    Returns
+    -------
+    dict with ``velocity`` (T, 3) m/s, ``acceleration`` (T, 3) m/s^2,
+    ``speed`` (T,) m/s, ``curvature`` (T,) 1/m, ``centripetal`` (T,) m/s^2.
+    """
+    dt = 1.0 / hz
+    vel = savgol_derivative(positions, window, polyorder, 1, dt)
+    acc = savgol_derivative(positions, window, polyorder, 2, dt)
+    speed = np.linalg.norm(vel, axis=1)
+    cross = np.linalg.norm(np.cross(vel, acc), axis=1)
+    moving = speed >= pause_speed_mps
+    safe = np.where(moving, speed, 1.0)
+    centripetal = np.where(moving, cross / safe, 0.0)
+    curvature = np.where(moving, cross / safe ** 3, 0.0)
+    return {"velocity": vel, "acceleration": acc, "speed": speed,
+            "curvature": curvature, "centripetal": centripetal}
+
+
+@lru_cache(maxsize=32)
+def _savgol_operator(window: int, polyorder: int, deriv: int) -> np.ndarray:
+    """(window, window) matrix: row s maps a window of samples to the fitted polynomial's
+    ``deriv``-th derivative (per sample^deriv) at window position s."""
+    u = np.arange(window, dtype=float)
+    vander = np.vander(u, polyorder + 1, increasing=True)
+    fit = np.linalg.pinv(vander)  # coefficients = fit @ samples
+    powers = np.arange(polyorder + 1)
+    falling = np.ones(polyorder + 1)
+    for k in range(deriv):
+        falling *= np.maximum(powers - k, 0)
+    exps = np.maximum(powers - deriv, 0)
+    deriv_rows = falling[None, :] * u[:, None] ** exps[None, :]
+    return deriv_rows @ fit
+
+
+def savgol_derivative(y: np.ndarray, window: int, polyorder: int, deriv: int, delta: float) -> np.ndarray:
+    """Savitzky-Golay derivative along axis 0 with polynomial-fit edges.
+
+    Same result as ``scipy.signal.savgol_filter(y, window, polyorder, deriv,
+    delta, axis=0, mode="interp")`` (tested), but the edge fits reuse one
+    cached operator instead of a least-squares solve per call, which made
+    scipy's version the slowest step of :func:`tsd.detect` (T, d) -> (T, d).
+    """
+    op = _savgol_operator(int(window), int(polyorder), int(deriv)) / delta ** deriv
+    half = window // 2
+    n = len(y)
+    out = np.empty_like(y, dtype=float)
+    windows = np.lib.stride_tricks.sliding_window_view(y, window, axis=0)  # (n-w+1, d, w)
+    out[half:n - half] = windows @ op[half]
+    out[:half] = op[:half] @ y[:window]
+    out[n - half:] = op[half + 1:] @ y[n - window:]
+    return out
+
+
+@njit(cache=True)
+def _segment_distance(p, a, b):
+    """Distance from point p to the segment [a, b] (not the infinite line)."""
+    d = p.shape[0]
+    ab2 = 0.0
+    t = 0.0
+    for c in range(d):
+        ab = b[c] - a[c]
+        ab2 += ab * ab
+        t += (p[c] - a[c]) * ab
+    if ab2 > 0.0:
+        t = min(1.0, max(0.0, t / ab2))
+    else:
+        t = 0.0
+    s = 0.0
+    for c in range(d):
+        diff = p[c] - (a[c] + t * (b[c] - a[c]))
+        s += diff * diff
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def _rdp_kernel(points, epsilon):
+    n = points.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    stack = np.empty((n, 2), dtype=np.int64)  # explicit stack: no recursion limit
+    top = 0
+    stack[0, 0] = 0
+    stack[0, 1] = n - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        first = stack[top, 0]
+        last = stack[top, 1]
+        best = -1.0
+        best_idx = -1
+        for i in range(first + 1, last):
+            dist = _segment_distance(points[i], points[first], points[last])
+            if dist > best:
+                best = dist
+                best_idx = i
+        if best > epsilon:
+            keep[best_idx] = True
+            stack[top, 0] = first
+            stack[top, 1] = best_idx
+            top += 1
+            stack[top, 0] = best_idx
+            stack[top, 1] = last
+            top += 1
+    return np.flatnonzero(keep)
+
+
+def rdp(points: np.ndarray, epsilon_m: float) -> np.ndarray:
+    """Ramer-Douglas-Peucker simplification; returns the kept indices (sorted, ends included).
+
+    Parameters
+    ----------
+    points : ndarray, shape (T, d)
+        Polyline vertices (m).
+    epsilon_m : float
+        Maximum distance (m) of a dropped vertex from its simplified *segment*.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if len(points) <= 2:
+        return np.arange(len(points))
+    return _rdp_kernel(points, float(epsilon_m))
+
+
+def path_length(positions: np.ndarray, start: int, stop: int) -> float:
+    """Polyline length (m) from frame ``start`` to frame ``stop`` (inclusive)."""
+    seg = np.diff(positions[start:stop + 1], axis=0)
+    return float(np.linalg.norm(seg, axis=1).sum())
+
+
+def keypoint_tortuosity(positions: np.ndarray, keypoints: np.ndarray, span: int = 2) -> np.ndarray:
+    """Tortuosity (1) at each key point over the ``span`` simplified segments on each side.
+
+    ``tortuosity_j = path length from key point j-span to j+span / chord`` (indices
+    clipped at the ends).  Returns an array aligned with ``keypoints``; a
+    chord of zero length (the path returns to where it was) gives +inf.
+    """
+    tort = np.ones(len(keypoints))
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
+    last = len(keypoints) - 1
+    for j in range(len(keypoints)):
+        a, b = keypoints[max(0, j - span)], keypoints[min(last, j + span)]
+        if a == b:
+            continue
+        chord = float(np.linalg.norm(positions[b] - positions[a]))
+        length = cum[b] - cum[a]
+        tort[j] = length / chord if chord > 0 else np.inf
+    return tort
+
+
+def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_height: float):
+    """Peaks of ``signal`` above ``max(floor, median + mad_factor * 1.4826 MAD)``.
+
+    Returns
+    -------
+    peaks : ndarray of int
+    intervals : ndarray of int, shape (K, 2)
+        Half-open [start, stop) width of each peak at ``rel_height`` of its prominence.
+    height : float
+        The adaptive height used.
+    """
+    median = float(np.median(signal))
+    height = max(floor, median + mad_factor * 1.4826 * float(np.median(np.abs(signal - median))))
+    # Prominence is asked to be half the height so that two close humps of one
+    # manoeuvre do not both count, and flat noise on a plateau never does.
+    peaks, _ = find_peaks(signal, height=height, prominence=0.5 * height)
+    if len(peaks) == 0:
+        return peaks, np.zeros((0, 2), int), height
+    _, _, left, right = peak_widths(signal, peaks, rel_height=rel_height)
+    intervals = np.stack([np.floor(left).astype(int), np.ceil(right).astype(int) + 1], axis=1)
+    intervals = np.clip(intervals, 0, len(signal))
+    return peaks, intervals, height
+
+
+def agile_for_demo(positions: np.ndarray, hz: float, config):
+    """Agile analysis of one demo.
+
+    Returns
+    -------
+    dict with the :func:`kinematics` entries plus ``keypoints`` (RDP kept
+    indices, pause points excluded), ``tortuosity`` (per key point),
+    ``geometric_keypoints``, ``peaks``, ``peak_intervals``, ``peak_height``
+    (m/s^2), ``segments`` ((K, 2) [start, stop) agile intervals) and ``mask``.
+    """
+    kin = kinematics(positions, hz, config.smoothing_window_frames, config.smoothing_polyorder,
+                     config.pause_speed_mps)
+    moving_idx = np.flatnonzero(kin["speed"] >= config.pause_speed_mps)
+    if len(moving_idx) >= 2:
+        keypoints = moving_idx[rdp(positions[moving_idx], config.rdp_epsilon_m)]
+    else:
+        keypoints = moving_idx
+    tort = keypoint_tortuosity(positions, keypoints, config.tortuosity_span_segments)
+    geometric = keypoints[tort >= config.tortuosity_threshold]
+    peaks, intervals, height = adaptive_peaks(kin["centripetal"], config.centripetal_min_mps2,
+                                              config.centripetal_mad_factor, config.peak_rel_height)
+    tol = config.keypoint_tolerance_frames
+    segments = [(a, b) for a, b in intervals
+                if np.any((geometric >= a - tol) & (geometric < b + tol))]
+    segments = np.array(segments, int).reshape(-1, 2)
+    mask = np.zeros(len(positions), bool)
+    for a, b in segments:
+        mask[a:b] = True
+    return dict(kin, keypoints=keypoints, tortuosity=tort, geometric_keypoints=geometric, peaks=peaks,
+                peak_intervals=intervals, peak_height=height, segments=segments, mask=mask)

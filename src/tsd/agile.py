@@ -13,7 +13,9 @@ Per demo (paper section 3, "Agile-segment detection"):
 3. tortuosity of each key point = path length over the ``tortuosity_span_segments``
    simplified segments on each side / the chord of that span; key points with tortuosity at least
    ``tortuosity_threshold`` are geometric key points (they "vote");
-4. peaks of ``v^2 kappa`` with an adaptive height ``max(floor,
+4. peaks of ``v^2 kappa`` (its first and last ``window // 2`` frames, where
+   the Savitzky-Golay fit is one-sided, clipped to the nearest centred value:
+   :func:`clip_edge_frames`) with an adaptive height ``max(floor,
    median + c * 1.4826 MAD)`` (scipy.signal.find_peaks); each peak's interval
    is its width at ``peak_rel_height`` of the prominence;
 5. a peak interval containing a geometric key point (within
@@ -225,6 +227,28 @@ def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_heig
     return peaks, intervals, height
 
 
+def clip_edge_frames(signal: np.ndarray, half_window: int) -> np.ndarray:
+    """Clip the first and last ``half_window`` frames to the nearest centred estimate.
+
+    Savitzky-Golay derivatives at the first and last ``window // 2`` frames
+    come from a one-sided polynomial fit evaluated off its centre (an
+    extrapolation); its second derivative there amplifies noise many times
+    and makes ``v^2 kappa`` spike at the very first and last frames of a
+    demo.  Those frames are therefore not allowed to exceed the value at the
+    first / last frame with a centred window: a real fast turn that reaches
+    the end of a demo still shows at full height there, but the one-sided fit
+    can no longer create a peak of its own.
+    """
+    out = np.array(signal, dtype=float, copy=True)
+    n = len(out)
+    h = int(half_window)
+    if h <= 0 or n <= 2 * h:
+        return out
+    out[:h] = np.minimum(out[:h], out[h])
+    out[n - h:] = np.minimum(out[n - h:], out[n - h - 1])
+    return out
+
+
 def agile_for_demo(positions: np.ndarray, hz: float, config):
     """Agile analysis of one demo.
 
@@ -244,6 +268,7 @@ def agile_for_demo(positions: np.ndarray, hz: float, config):
         keypoints = moving_idx
     tort = keypoint_tortuosity(positions, keypoints, config.tortuosity_span_segments)
     geometric = keypoints[tort >= config.tortuosity_threshold]
+    kin["centripetal"] = clip_edge_frames(kin["centripetal"], config.smoothing_window_frames // 2)
     peaks, intervals, height = adaptive_peaks(kin["centripetal"], config.centripetal_min_mps2,
                                               config.centripetal_mad_factor, config.peak_rel_height)
     tol = config.keypoint_tolerance_frames

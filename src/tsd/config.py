@@ -57,29 +57,56 @@ class TSDConfig:
         Whiten every step's point cloud before the kNN estimate and add back
         ``0.5 * logdet(Cov)``.  Removes the small-sample bias of flat clouds
         while keeping entropy a measure of spread.  Default True.
+    entropy_one_point_per_demo : bool
+        True: each demo contributes one point per reference time to the
+        entropy estimate, the mean of its aligned positions over the window
+        (``M = N`` points), so the entropy measures the spread ACROSS demos.
+        False pools every aligned frame of the window (``M = N (2w+1)``),
+        which lets a demo that holds still (the gripper closing) supply its own
+        k nearest neighbours and turns within-demo stillness into a spurious
+        millimetre "cloud".  Default True.
     rest_speed_mps : float
         Speed scale (m/s) of the rest weight ``exp(-(v/rest_speed)^2)``;
         aligned median speed well below it means the demos are holding still.
         Default 0.01.
+    boundary_rest_min_weight : float
+        Frames whose rest weight is at least this (0.05: median speed below
+        about 1.7 cm/s at the default rest speed) and that connect to the
+        first or the last reference frame form the leading / trailing rest.
+        Default 0.05.
     rest_penalty_nats : float
-        Entropy (nats) added at full rest weight, so that start/end rests (low
-        entropy but not precision) are pushed up, never into a valley.
-        Default 20.
+        Entropy (nats) added at full rest weight to the leading and trailing
+        rest only (scaled by the rest weight), so start/end rests (low entropy
+        but not precision) are pushed up, never into a valley.  A pause in the
+        middle of the task (the gripper closing at the grasp) is NOT
+        penalised: it happens where demos converge and is precise
+        manipulation.  Default 20.
     velocity_variance_penalty_nats : float
         Entropy (nats) added at the step with the largest cross-demo velocity
         variance (normalised to [0, 1] by its maximum): precise phases are
         executed the same way by everyone.  Default 1.
-    valley_min_depth_nats : float
-        A valley must lie at least this far below the median of the weighted
-        entropy curve (in nats; 3 nats in 3-D is a factor e in spread per
-        axis).  Guards tasks without any precise phase.  Default 4.5.
-    valley_mad_factor : float
-        Valleys must also lie ``valley_mad_factor`` robust standard deviations
-        (1.4826 MAD) below the median.  Default 2.
+    valley_min_prominence_nats : float
+        Absolute floor on a valley's topographic prominence (nats): how far
+        the weighted entropy must climb on the lower side of a minimum.  About
+        5 standard deviations of the kNN estimate's sampling noise for 20
+        demos (0.3 nats), so a curve without any convergence gives no valley;
+        a 3-D cloud shrinking by a factor 1.65 per axis is 1.5 nats.
+        Default 1.5.
+    valley_relative_prominence : float
+        A valley's prominence must also reach this fraction of the weighted
+        curve's robust range (P95 - P5 over non-rest frames): adapts the rule
+        to the curve, so that a task with a deep convergence does not report
+        its wiggles.  Default 0.3.
     valley_edge_fraction : float
-        A valley extends from its core to where the curve climbs back this
-        fraction of the way from the valley minimum to the median (0.5 is a
-        full width at half depth).  Default 0.5.
+        A valley extends from its minimum to where the curve has climbed back
+        this fraction of the valley's prominence (0.5 is the full width at
+        half prominence).  Default 0.5.
+    valley_fast_speed_fraction : float
+        Precise motion is slow: the ends of a valley are trimmed (towards its
+        minimum) while the median aligned speed exceeds this fraction of the
+        task's transit speed (90th percentile of the median speed), so a fast
+        transport funnelling into a shared spot is not precise.  0 disables.
+        Default 0.4.
     valley_min_frames : int
         Minimum valley duration in reference frames.  Default 4.
     expand_radius_m : float
@@ -139,12 +166,15 @@ class TSDConfig:
     knn_k: int = 4
     position_floor_m: float = 1e-4
     whiten: bool = True
+    entropy_one_point_per_demo: bool = True
     rest_speed_mps: float = 0.01
+    boundary_rest_min_weight: float = 0.05
     rest_penalty_nats: float = 20.0
     velocity_variance_penalty_nats: float = 1.0
-    valley_min_depth_nats: float = 4.5
-    valley_mad_factor: float = 2.0
+    valley_min_prominence_nats: float = 1.5
+    valley_relative_prominence: float = 0.3
     valley_edge_fraction: float = 0.5
+    valley_fast_speed_fraction: float = 0.4
     valley_min_frames: int = 4
     expand_radius_m: float = 0.003
     expand_max_frames: int = 10
@@ -171,7 +201,8 @@ class TSDConfig:
                 raise ValueError(f"TSDConfig.{name} must be a positive finite number, got {value!r}")
         non_negative = (
             "orientation_weight_m_per_rad rest_penalty_nats velocity_variance_penalty_nats "
-            "valley_min_depth_nats valley_mad_factor centripetal_mad_factor"
+            "valley_min_prominence_nats valley_relative_prominence valley_fast_speed_fraction "
+            "centripetal_mad_factor"
         ).split()
         for name in non_negative:
             value = getattr(self, name)
@@ -191,6 +222,8 @@ class TSDConfig:
             raise ValueError("TSDConfig.smoothing_polyorder must be in [0, smoothing_window_frames)")
         if self.smoothing_polyorder < 2:
             raise ValueError("TSDConfig.smoothing_polyorder must be >= 2 to estimate acceleration")
+        if not 0 < self.boundary_rest_min_weight <= 1:
+            raise ValueError("TSDConfig.boundary_rest_min_weight must be in (0, 1]")
         if not 0 < self.valley_edge_fraction <= 1:
             raise ValueError("TSDConfig.valley_edge_fraction must be in (0, 1]")
         if not 0 < self.peak_rel_height <= 1:

@@ -100,6 +100,7 @@ def convergence(positions, saliency, max_demos: int | None = None) -> Convergenc
         mask = np.zeros(n_total, bool)
         mask[:n] = True
         curves[n - 1] = windowed_entropy_curve(aligned, cfg.entropy_window_frames, cfg.knn_k,
-                                               cfg.position_floor_m, cfg.whiten, mask)
+                                               cfg.position_floor_m, cfg.whiten, mask,
+                                               per_demo_mean=cfg.entropy_one_point_per_demo)
     delta_h = entropy_change(curves)
     return ConvergenceCurves(np.arange(1, n_total + 1), delta_m, delta_h)

@@ -9,7 +9,8 @@ import numpy as np
 from .agile import agile_for_demo
 from .align import align_to_reference, select_reference
 from .config import TSDConfig
-from .precise import detect_valleys, entropy_on_reference, precise_segments, segments_to_mask
+from .precise import (detect_valleys, entropy_on_reference, precise_segments, segments_to_mask,
+                      trim_fast_flanks)
 
 
 @dataclass
@@ -37,7 +38,9 @@ class Saliency:
     valley_bounds : ndarray of int, shape (K, 2)
         Reference-frame [start, stop) of each valley.
     valley_threshold : float
-        Core threshold (nats) on the weighted curve.
+        For display (nats): shoulder of the most prominent minimum of the
+        weighted curve minus the prominence a valley needs, see
+        :func:`tsd.precise.detect_valleys`.
     precise_segments, agile_segments : list of ndarray of int, shape (K_i, 2)
         Per-demo [start, stop) intervals behind the masks.
     keypoints : list of ndarray of int
@@ -51,7 +54,10 @@ class Saliency:
     curvature : list of ndarray, shape (T_i,)
         Curvature (1/m), 0 at pause points.
     centripetal : list of ndarray, shape (T_i,)
-        Centripetal acceleration ``v^2 kappa`` (m/s^2).
+        Centripetal acceleration ``v^2 kappa`` (m/s^2); the first and last
+        ``smoothing_window_frames // 2`` frames (one-sided Savitzky-Golay
+        fit) are clipped to the nearest centred value, see
+        :func:`tsd.agile.clip_edge_frames`.
     centripetal_peaks : list of ndarray of int
         Adaptive peaks of ``centripetal`` per demo.
     peak_intervals : list of ndarray of int, shape (K_i, 2)
@@ -227,12 +233,17 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
         rest = np.full(n_ref, np.nan)
     else:
         velocities = [a["velocity"] for a in agile]
-        raw, weighted, rest, var, _ = entropy_on_reference(positions, velocities, paths, n_ref, config)
+        raw, weighted, rest, var, _, boundary, median_speed = entropy_on_reference(
+            positions, velocities, paths, n_ref, config)
 
     if degenerate is None:
         bounds, minima, threshold = detect_valleys(
-            weighted, min_depth_nats=config.valley_min_depth_nats, mad_factor=config.valley_mad_factor,
-            edge_fraction=config.valley_edge_fraction, min_frames=config.valley_min_frames)
+            weighted, min_prominence_nats=config.valley_min_prominence_nats,
+            relative_prominence=config.valley_relative_prominence,
+            edge_fraction=config.valley_edge_fraction, min_frames=config.valley_min_frames,
+            eligible=~boundary)
+        bounds, minima, _ = trim_fast_flanks(bounds, minima, median_speed, ~boundary,
+                                             config.valley_fast_speed_fraction, config.valley_min_frames)
         segs = precise_segments(positions, paths, bounds, config)
     else:
         bounds, minima, threshold = np.zeros((0, 2), int), np.zeros(0, int), float("nan")

@@ -179,31 +179,42 @@ def knn_entropy(points: np.ndarray, k: int = 4, floor_m: float = 1e-4, whiten: b
 
 
 @njit(cache=True, parallel=True)
-def _entropy_curve_kernel(aligned, valid, half_window, k, floor_m, whiten, log_vd, psi_table):
+def _entropy_curve_kernel(aligned, valid, half_window, k, floor_m, whiten, log_vd, psi, per_demo_mean):
     n_demos, n_ref, d = aligned.shape
     out = np.empty(n_ref)
     for t in prange(n_ref):  # reference steps are independent
-        buf = np.empty((n_demos * (2 * half_window + 1), d))
         lo = max(0, t - half_window)
         hi = min(n_ref - 1, t + half_window)
+        width = hi - lo + 1
+        buf = np.empty((n_demos if per_demo_mean else n_demos * width, d))
         m = 0
         for i in range(n_demos):
             if not valid[i]:
                 continue
-            for s in range(lo, hi + 1):
+            if per_demo_mean:
                 for c in range(d):
-                    buf[m, c] = aligned[i, s, c]
+                    s = 0.0
+                    for u in range(lo, hi + 1):
+                        s += aligned[i, u, c]
+                    buf[m, c] = s / width
                 m += 1
-        if m <= k:
+            else:
+                for u in range(lo, hi + 1):
+                    for c in range(d):
+                        buf[m, c] = aligned[i, u, c]
+                    m += 1
+        if m < 2:
             out[t] = np.nan
-        else:
-            out[t] = _entropy_of_cloud(buf[:m], k, floor_m, whiten, log_vd, psi_table[m])
+            continue
+        k_eff = min(k, m - 1)
+        out[t] = _entropy_of_cloud(buf[:m], k_eff, floor_m, whiten, log_vd, psi[m] - psi[k_eff])
     return out
 
 
 def windowed_entropy_curve(aligned: np.ndarray, half_window: int, k: int = 4, floor_m: float = 1e-4,
-                           whiten: bool = True, demo_mask: np.ndarray | None = None) -> np.ndarray:
-    """Entropy (nats) at each reference time of the demos' aligned positions in ``[t-w, t+w]``.
+                           whiten: bool = True, demo_mask: np.ndarray | None = None,
+                           per_demo_mean: bool = True) -> np.ndarray:
+    """Cross-demo entropy (nats) at each reference time of the demos' aligned positions in ``[t-w, t+w]``.
 
     Parameters
     ----------
@@ -213,20 +224,34 @@ def windowed_entropy_curve(aligned: np.ndarray, half_window: int, k: int = 4, fl
     half_window : int
         ``w`` in reference frames; the window is truncated at the ends.
     k, floor_m, whiten
-        See :func:`knn_entropy`.
+        See :func:`knn_entropy`.  With ``M`` points in a window the
+        neighbour order is ``min(k, M - 1)`` (the digamma terms use the order
+        actually used, so the estimate stays consistent for few demos).
     demo_mask : ndarray of bool, shape (N,), optional
         Use only these demos (the convergence study adds demos one by one).
+    per_demo_mean : bool
+        True (default): each demo contributes ONE point per reference time,
+        the mean of its aligned positions over the window, so ``M = N``.
+        False: every aligned position in the window is a point (``M = N (2w+1)``).
+        Why one point per demo: with pooled frames, a demo that holds still
+        contributes ``2w+1`` near-identical points that are each other's k
+        nearest neighbours, so the estimate measures *within-demo stillness*
+        (a 1 mm "cloud" while the gripper closes) instead of the spread
+        *across* demos that precise manipulation is defined by.  With one
+        point per demo, a pause and a slow approach through the same spots
+        give the same entropy, and a moving-but-shared path is not penalised.
 
     Returns
     -------
     ndarray, shape (T_ref,)
-        Entropy in nats; NaN where the window holds ``<= k`` points.
+        Entropy in nats; NaN where the window holds fewer than 2 points.
     """
     aligned = np.ascontiguousarray(aligned, dtype=np.float64)
     n_demos = aligned.shape[0]
     valid = np.ones(n_demos, dtype=np.bool_) if demo_mask is None else np.asarray(demo_mask, dtype=np.bool_)
-    m_max = n_demos * (2 * half_window + 1)
-    psi_table = np.zeros(m_max + 1)
-    psi_table[k + 1:] = digamma(np.arange(k + 1, m_max + 1)) - digamma(k)
+    m_max = n_demos * (1 if per_demo_mean else 2 * half_window + 1)
+    psi = np.zeros(m_max + 1)
+    if m_max >= 1:
+        psi[1:] = digamma(np.arange(1, m_max + 1))
     return _entropy_curve_kernel(aligned, valid, int(half_window), int(k), float(floor_m), bool(whiten),
-                                 log_unit_ball_volume(aligned.shape[2]), psi_table)
+                                 log_unit_ball_volume(aligned.shape[2]), psi, bool(per_demo_mean))

@@ -4,30 +4,49 @@ Pipeline (paper section 3, "Precise-segment detection"):
 
 1. every demo's positions and velocities are averaged onto the reference
    timeline through its warping path;
-2. ``H(t)``: kNN entropy (nats) of all demos' positions in ``[t-w, t+w]``;
+2. ``H(t)``: kNN entropy (nats) of the demos' positions around ``t``.  Each
+   demo contributes ONE point, the mean of its aligned positions in
+   ``[t-w, t+w]`` (``TSDConfig.entropy_one_point_per_demo``), so ``H``
+   measures the spread ACROSS demos.  Pooling all ``2w+1`` frames instead
+   lets a demo that holds still (the gripper closing) supply its own k
+   nearest neighbours: on real Lift demos that produced a -17 nats "1 mm
+   cloud" at the grasp although grasp positions spread over centimetres.
+   With ``M = N`` points the whitening of :mod:`tsd.entropy` matters (flat
+   grasp clouds are biased by ~+1.3 nats at N = 20 without it);
 3. weighting (the paper's formula is not reproduced in our copy; this is our
    reading of "weights entropy by normalized velocity magnitude and velocity
-   variance").  Entropy is in nats and can be negative, so weights are
-   *additive* in nats rather than multiplicative::
+   variance ... because low entropy can also occur at task start or end").
+   Entropy is in nats and can be negative, so weights are *additive*::
 
-       H_w(t) = H(t) + rest_penalty * exp(-(v_med(t) / rest_speed)^2)
+       H_w(t) = H(t) + rest_penalty * B(t) * exp(-(v_med(t) / rest_speed)^2)
                      + var_penalty  * var_v(t) / max_t var_v(t)
 
-   ``v_med`` is the median over demos of the aligned speed (m/s), so the rest
-   term is ~1 while demos hold still and ~0 once they move faster than a few
-   ``rest_speed``: start/end rests, where all demos may sit at the same spot,
-   are pushed UP and cannot form valleys.  ``var_v`` is the cross-demo
-   variance of the aligned velocity (m^2/s^2, trace of the covariance): a
-   precise phase is executed the same way by everyone.
-4. valleys: frames below ``median - max(min_depth, mad_factor * 1.4826 MAD)``
-   form cores; each core widens to where the curve has climbed back
-   ``edge_fraction`` of the way from the core's minimum to the median (full
-   width at half depth by default); valleys shorter than ``valley_min_frames``
-   are dropped.  The absolute ``min_depth`` in nats keeps tasks without any
-   precise phase (a flat-ish curve) from producing valleys.
-5. each valley ``[a, b)`` maps to demo frames through the warping path
+   ``v_med`` is the median over demos of the aligned speed (m/s).  ``B`` is
+   1 only on the *leading and trailing rest* (frames with rest weight at
+   least ``boundary_rest_min_weight`` connected to the first or last
+   reference frame, :func:`boundary_rest_mask`), which are pushed up and
+   excluded from the valley search.  A pause in the MIDDLE of the task is
+   not penalised: demos pause where they have converged (the gripper closing
+   on the object, a peg settling), which is precise manipulation; penalising
+   every slow frame wiped out the Lift grasp together with the start/end
+   rests.  ``var_v`` is the cross-demo variance of the aligned velocity
+   (m^2/s^2, trace of the covariance): a precise phase is executed the same
+   way by everyone;
+4. valleys (:func:`detect_valleys`): local minima of ``H_w`` whose
+   topographic prominence reaches ``max(valley_min_prominence_nats,
+   valley_relative_prominence * (P95 - P5))``, searched on the frames
+   between the leading and trailing rest.  The start is closed (frame 0's
+   low entropy is the shared home pose, not a convergence), the end is open
+   unless a trailing rest follows (a recording may stop during a placement).
+   Each valley spans its full width at ``valley_edge_fraction`` of the
+   prominence; valleys shorter than ``valley_min_frames`` are dropped;
+5. fast flanks (:func:`trim_fast_flanks`): the ends of a valley where the
+   median speed exceeds ``valley_fast_speed_fraction`` of the task's transit
+   speed are cut, so a fast transport funnelling into a fixed target is not
+   called precise;
+6. each valley ``[a, b)`` maps to demo frames through the warping path
    (all demo frames matched to a reference index inside it);
-6. spatiotemporal expansion: the mapped segment grows frame by frame while
+7. spatiotemporal expansion: the mapped segment grows frame by frame while
    the demo stays within ``expand_radius_m`` of the positions it visited inside
    the segment (the demo is still "at" the precise spot), at most
    ``expand_max_frames`` per side.
@@ -47,6 +66,26 @@ def rest_weight(median_speed_mps: np.ndarray, rest_speed_mps: float) -> np.ndarr
     return np.exp(-(np.asarray(median_speed_mps) / rest_speed_mps) ** 2)
 
 
+def boundary_rest_mask(rest: np.ndarray, min_weight: float) -> np.ndarray:
+    """Frames of the leading and trailing rest: runs with ``rest >= min_weight`` touching frame 0 or the last frame.
+
+    A pause in the middle of the timeline (the gripper closing on an object,
+    a peg settling) is NOT in the mask: it happens at a convergence point and
+    is part of precise manipulation.
+    """
+    rest = np.asarray(rest, float)
+    still = np.isfinite(rest) & (rest >= min_weight)
+    mask = np.zeros(len(rest), bool)
+    if not still.any():
+        return mask
+    moving = np.flatnonzero(~still)
+    if len(moving) == 0:  # the demos never move
+        return still
+    mask[:moving[0]] = True
+    mask[moving[-1] + 1:] = True
+    return mask
+
+
 def velocity_variance(aligned_velocity: np.ndarray) -> np.ndarray:
     """Cross-demo velocity variance (m^2/s^2) per reference frame: trace of the covariance.
 
@@ -59,13 +98,16 @@ def velocity_variance(aligned_velocity: np.ndarray) -> np.ndarray:
     return aligned_velocity.var(axis=0, ddof=1).sum(axis=1)
 
 
-def weighted_entropy(entropy_nats: np.ndarray, median_speed_mps: np.ndarray, velocity_var: np.ndarray,
-                     rest_speed_mps: float, rest_penalty_nats: float,
-                     variance_penalty_nats: float) -> np.ndarray:
-    """Weighted entropy curve ``H_w`` (nats); see the module docstring for the formula."""
+def weighted_entropy(entropy_nats: np.ndarray, rest: np.ndarray, boundary: np.ndarray, velocity_var: np.ndarray,
+                     rest_penalty_nats: float, variance_penalty_nats: float) -> np.ndarray:
+    """Weighted entropy curve ``H_w`` (nats); see the module docstring for the formula.
+
+    ``rest`` is the rest weight (1), ``boundary`` the leading/trailing rest
+    mask (:func:`boundary_rest_mask`); only those frames get the rest penalty.
+    """
     vmax = float(np.max(velocity_var)) if velocity_var.size else 0.0
     var_norm = velocity_var / vmax if vmax > 0 else np.zeros_like(velocity_var)
-    return (entropy_nats + rest_penalty_nats * rest_weight(median_speed_mps, rest_speed_mps)
+    return (entropy_nats + rest_penalty_nats * np.where(boundary, rest, 0.0)
             + variance_penalty_nats * var_norm)
 
 
@@ -76,9 +118,48 @@ def _runs(mask: np.ndarray) -> np.ndarray:
     return edges.reshape(-1, 2)
 
 
-def detect_valleys(curve: np.ndarray, *, min_depth_nats: float, mad_factor: float,
-                   edge_fraction: float, min_frames: int):
-    """Adaptive low-entropy valleys of a curve.
+def required_prominence(curve: np.ndarray, eligible: np.ndarray, min_prominence_nats: float,
+                        relative_prominence: float) -> float:
+    """Prominence (nats) a valley needs: ``max(floor, relative * (P95 - P5))`` of the eligible curve."""
+    values = curve[eligible & np.isfinite(curve)]
+    if values.size == 0:
+        return float("inf")
+    p5, p95 = np.percentile(values, [5, 95])
+    return max(min_prominence_nats, relative_prominence * float(p95 - p5))
+
+
+def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_prominence: float,
+                   edge_fraction: float, min_frames: int, eligible: np.ndarray | None = None):
+    """Adaptive low-entropy valleys of a curve: minima by topographic prominence.
+
+    A valley is a local minimum of ``curve`` whose *prominence* -- how far the
+    curve climbs, on the lower of its two sides, before it reaches lower
+    ground again (the topographic definition, as computed by ``scipy.signal``
+    on ``-curve``) -- is at least :func:`required_prominence`: an absolute
+    floor in nats (estimator noise; keeps a flat curve from producing
+    valleys) or a fraction of the curve's robust range P95 - P5 (so a task
+    whose transit spreads 5 cm and whose grasp spreads 1.5 cm -- about 3 nats
+    of convergence -- is found, while on a curve with one 6-nat valley a
+    1-nat wiggle is not).
+
+    Only the *eligible* span is searched (from its first to its last frame;
+    by default all finite frames; :func:`tsd.detect` excludes the leading
+    and trailing rests), and its ends are treated as follows:
+
+    * the START is closed: a minimum must be preceded by higher entropy.
+      Low entropy at the start (every demo leaving a shared home pose, or
+      the end of the leading rest) is not a convergence;
+    * the END is closed when the span stops before the last frame (a
+      trailing rest follows: settling into a shared final pose is not
+      precise either, so the curve must climb again before it) and open
+      when it reaches the last frame: a recording may stop during its
+      precise phase (a placement), so the curve counts as climbing after
+      the last frame and a minimum there needs prominence on its left only.
+
+    Each valley spans the frames around its minimum where the curve stays
+    below ``min + edge_fraction * prominence`` (full width at half prominence
+    by default, ``scipy.signal.peak_widths``); overlapping valleys merge and
+    valleys shorter than ``min_frames`` are dropped.
 
     Returns
     -------
@@ -87,33 +168,54 @@ def detect_valleys(curve: np.ndarray, *, min_depth_nats: float, mad_factor: floa
     minima : ndarray of int, shape (K,)
         Index of the lowest point of each valley.
     threshold : float
-        Core threshold (nats) that valley cores lie below.
+        For display (nats): the level a valley minimum had to reach below the
+        shoulder of the most prominent candidate minimum (or below the maximum
+        of the eligible curve if there is none), i.e. shoulder minus the
+        required prominence.
     """
+    from scipy.signal import find_peaks, peak_widths
+
+    curve = np.asarray(curve, float)
+    n = len(curve)
     finite = np.isfinite(curve)
-    if not finite.any():
-        return np.zeros((0, 2), int), np.zeros(0, int), float("nan")
-    values = curve[finite]
-    median = float(np.median(values))
-    robust_sd = 1.4826 * float(np.median(np.abs(values - median)))
-    threshold = median - max(min_depth_nats, mad_factor * robust_sd)
-    filled = np.where(finite, curve, np.inf)
+    eligible = finite if eligible is None else np.asarray(eligible, bool) & finite
+    empty = (np.zeros((0, 2), int), np.zeros(0, int), float("nan"))
+    idx = np.flatnonzero(eligible)
+    if len(idx) < 3:
+        return empty
+    first, stop = int(idx[0]), int(idx[-1]) + 1
+    need = required_prominence(curve, eligible, min_prominence_nats, relative_prominence)
+    span = curve[first:stop]
+    top = float(np.max(span[np.isfinite(span)]))
+    neg = -np.where(np.isfinite(span), span, top)  # a NaN inside the span counts as high entropy
+    open_end = stop == n
+    if open_end:  # after the last frame the curve "climbs" above everything
+        neg = np.concatenate([neg, [-(top + 10.0 * need + 1.0)]])
+    peaks, props = find_peaks(neg, prominence=(None, None))
+    inside = peaks < len(span)
+    peaks = peaks[inside]
+    prom, lb, rb = (props["prominences"][inside], props["left_bases"][inside], props["right_bases"][inside])
+    if len(peaks) == 0:
+        return empty[0], empty[1], top - need
+    best = int(np.argmax(prom))
+    threshold = float(span[peaks[best]] + prom[best] - need)
+    ok = (prom >= need) & eligible[first + peaks]
+    if not ok.any():
+        return empty[0], empty[1], threshold
+    peaks, data = peaks[ok], (prom[ok], lb[ok], rb[ok])
+    _, _, left, right = peak_widths(neg, peaks, rel_height=edge_fraction, prominence_data=data)
     bounds, minima = [], []
-    for start, stop in _runs(filled < threshold):
-        low = start + int(np.argmin(filled[start:stop]))
-        edge = filled[low] + edge_fraction * (median - filled[low])
-        a, b = start, stop
-        while a > 0 and filled[a - 1] < edge:
-            a -= 1
-        while b < len(curve) and filled[b] < edge:
-            b += 1
-        if bounds and a <= bounds[-1][1]:  # two cores in one widened valley: merge
-            prev_a, _ = bounds[-1]
-            bounds[-1] = (prev_a, max(b, bounds[-1][1]))
-            if filled[low] < filled[minima[-1]]:
-                minima[-1] = low
+    for p, lo, hi in sorted(zip(peaks, left, right)):
+        a = first + max(0, int(np.ceil(lo)))
+        b = first + min(len(span), int(np.floor(hi)) + 1)
+        p = first + int(p)
+        if bounds and a <= bounds[-1][1]:  # overlapping widths: one valley
+            bounds[-1] = (bounds[-1][0], max(b, bounds[-1][1]))
+            if curve[p] < curve[minima[-1]]:
+                minima[-1] = p
             continue
         bounds.append((a, b))
-        minima.append(low)
+        minima.append(p)
     keep = [i for i, (a, b) in enumerate(bounds) if b - a >= min_frames]
     return (np.array([bounds[i] for i in keep], int).reshape(-1, 2),
             np.array([minima[i] for i in keep], int), threshold)
@@ -158,19 +260,57 @@ def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_
         variance (m^2/s^2).
     aligned : ndarray, shape (N, T_ref, 3)
         Aligned positions (m).
+    boundary : ndarray of bool, shape (T_ref,)
+        Leading/trailing rest frames (penalised, never valleys).
+    median_speed : ndarray, shape (T_ref,)
+        Median over demos of the aligned speed (m/s).
     """
     aligned = np.stack([aligned_mean(p, wp, n_ref) for p, wp in zip(positions, paths)])
     aligned_vel = np.stack([aligned_mean(v, wp, n_ref) for v, wp in zip(velocities, paths)])
     if demo_mask is not None:
         aligned_vel = aligned_vel[np.asarray(demo_mask, bool)]
     raw = windowed_entropy_curve(aligned, config.entropy_window_frames, config.knn_k,
-                                 config.position_floor_m, config.whiten, demo_mask)
+                                 config.position_floor_m, config.whiten, demo_mask,
+                                 per_demo_mean=config.entropy_one_point_per_demo)
     median_speed = np.median(np.linalg.norm(aligned_vel, axis=2), axis=0)
     var = velocity_variance(aligned_vel)
     rest = rest_weight(median_speed, config.rest_speed_mps)
-    weighted = weighted_entropy(raw, median_speed, var, config.rest_speed_mps,
-                                config.rest_penalty_nats, config.velocity_variance_penalty_nats)
-    return raw, weighted, rest, var, aligned
+    boundary = boundary_rest_mask(rest, config.boundary_rest_min_weight)
+    weighted = weighted_entropy(raw, rest, boundary, var, config.rest_penalty_nats,
+                                config.velocity_variance_penalty_nats)
+    return raw, weighted, rest, var, aligned, boundary, median_speed
+
+
+def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray, eligible: np.ndarray,
+                     fraction: float, min_frames: int):
+    """Drop the fast flanks of each valley: precise motion is slow.
+
+    A valley's half-prominence width also covers the transit that *funnels*
+    into a shared spot (the fast transport towards a fixed bin) and out of
+    it.  Frames at either end of a valley whose median aligned speed exceeds
+    ``fraction`` times the task's transit speed (the 90th percentile of the
+    median speed over the eligible frames) are removed, from the ends towards
+    the minimum (so a fast stretch *inside* a valley, a quick descent between
+    a hover and a release, stays).  Valleys shorter than ``min_frames``
+    afterwards are dropped.
+
+    Returns ``(bounds, minima, fast_speed_mps)``.
+    """
+    speed = np.asarray(median_speed, float)
+    ok = np.asarray(eligible, bool) & np.isfinite(speed)
+    if len(bounds) == 0 or not ok.any() or fraction <= 0:
+        return bounds, minima, float("inf")
+    fast = fraction * float(np.percentile(speed[ok], 90))
+    out_b, out_m = [], []
+    for (a, b), m in zip(bounds, minima):
+        while a < m and speed[a] > fast:
+            a += 1
+        while b - 1 > m and speed[b - 1] > fast:
+            b -= 1
+        if b - a >= min_frames:
+            out_b.append((a, b))
+            out_m.append(m)
+    return np.array(out_b, int).reshape(-1, 2), np.array(out_m, int), fast
 
 
 def precise_segments(positions, paths, valley_bounds, config):

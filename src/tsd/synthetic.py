@@ -13,15 +13,23 @@ accident; corners only occur at low speed.
 Scenarios
 ---------
 ``"pick_avoid_place"`` (default): start rest (spread 3 cm) -> transitional
-reach (bulged path, cm spread) braking into a pre-grasp point -> PRECISE slow descent (2-3 cm/s) onto a grasp
-point shared by all demos within ~1 mm -> quick lift-off and transitional lift -> fast straight
-lead-in -> AGILE arc around an obstacle (r 8-10 cm, 0.55-0.65 m/s, v^2 kappa
-3-5 m/s^2) -> fast straight lead-out -> transitional move -> slow tight curve
-(distractor: tortuous, r 3-4 cm at 5-7 cm/s, v^2 kappa ~0.1 m/s^2) -> fast straight
-return (distractor, up to ~0.6 m/s) -> end rest at a home position shared
-within ~1.5 mm (a low-entropy rest that must not be called precise).
+reach (bulged path, up to +-8 cm) braking into a pre-grasp point 5 cm above
+the object -> PRECISE slow descent (2-3 cm/s) onto the object followed by a
+PRECISE pause of 0.3-0.7 s (the gripper closing: a mid-task rest that must
+stay precise).  The object lies at a random spot (+-2 cm in x and y, z within
+~1.5 mm: the table), so the precise phase spreads over 1-2 cm in world
+coordinates, as with real object placement, while transit spreads over
+5-15 cm -> quick lift-off and transitional lift -> fast straight lead-in ->
+AGILE arc around an obstacle (passed at r 7-11 cm, centre and height +-2 cm,
+0.55-0.65 m/s, v^2 kappa 3-5 m/s^2) -> fast straight lead-out -> transitional
+move -> slow tight curve (distractor: tortuous, r 3-4 cm at 5-7 cm/s, v^2
+kappa ~0.1 m/s^2) -> fast straight return (distractor, peak 0.5-0.6 m/s) ->
+end rest at a home position shared within ~1.5 mm (a low-entropy rest that
+must not be called precise).
 
-``"all_transitional"`` (control): rests, bulged transitional moves, the slow
+``"all_transitional"`` (control): rests, bulged transitional moves with a
+brief pause at a via point spread over 3 cm (demos stop where they have NOT
+converged: stillness alone must not read as precision), the slow
 curve and the fast straight return, but no precise or agile phase.
 
 Labels: 0 transitional, 1 precise, 2 agile, 3 rest.
@@ -152,6 +160,12 @@ def _rest(p, rng):
     return (np.array([p, p]), rng.uniform(0.6, 1.2), 0.0, 0.0, REST)
 
 
+def _fast_duration(path, v_in, v_out, v_peak):
+    """Duration (s) of a phase whose speed bump peaks at about ``v_peak`` (m/s)."""
+    bump = max(v_peak - 0.5 * (v_in + v_out), 1e-3)
+    return 2 * _arc_length(path)[-1] / (bump + v_in + v_out)
+
+
 def _tail(start, v_start, rng, home_end, distractors=True):
     """Slow tight curve (distractor) followed by a fast straight return to home and an end rest."""
     phases = []
@@ -161,15 +175,20 @@ def _tail(start, v_start, rng, home_end, distractors=True):
     curve = _arc(centre, r, -np.pi / 2, np.pi, start[2])
     phases.append((curve, _arc_length(curve)[-1] / v_slow, v_slow, v_slow, TRANSITIONAL))
     ret = _line(curve[-1], home_end)
-    phases.append((ret, _duration_for(ret, v_slow, 0.0, rng.uniform(0.9, 1.0)), v_slow, 0.0, TRANSITIONAL))
+    phases.append((ret, _fast_duration(ret, v_slow, 0.0, rng.uniform(0.5, 0.6)), v_slow, 0.0, TRANSITIONAL))
     phases.append(_rest(home_end, rng))
     return phases
 
 
+def _object_spot(nominal, rng):
+    """Where the object lies this time: +-2 cm on the table (x, y), z within ~1.5 mm (table contact)."""
+    return nominal + np.array([rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02), rng.normal(0, 1.5e-3)])
+
+
 def _pick_avoid_place(rng):
     start = HOME + rng.normal(0, [0.03, 0.03, 0.02])
-    pre_grasp = GRASP + np.array([0, 0, 0.05]) + rng.normal(0, 7e-4, 3)
-    grasp = GRASP + rng.normal(0, 7e-4, 3)
+    grasp = _object_spot(GRASP, rng)
+    pre_grasp = grasp + np.array([0, 0, 0.05]) + rng.normal(0, 7e-4, 3)
     v_p = rng.uniform(0.02, 0.03)
     v_fast = rng.uniform(0.55, 0.65)
     home_end = HOME + rng.normal(0, 1.5e-3, 3)
@@ -177,21 +196,24 @@ def _pick_avoid_place(rng):
     # reach, then a short straight braking run into the pre-grasp point (a
     # teleoperator slows down *at* the approach, not half a second before it)
     brake_from = pre_grasp + 0.03 * _unit(start - pre_grasp)
-    reach = _bulged_line(start, brake_from, rng.uniform(-0.06, 0.06), _perp(rng))
+    reach = _bulged_line(start, brake_from, rng.uniform(-0.08, 0.08), _perp(rng))
     phases.append((reach, rng.uniform(1.6, 2.2), 0.0, 0.25, TRANSITIONAL))
     brake = _line(brake_from, pre_grasp)
     phases.append((brake, _duration_for(brake, 0.25, v_p, 1.0), 0.25, v_p, TRANSITIONAL))
     descent = _line(pre_grasp, grasp)
-    phases.append((descent, _arc_length(descent)[-1] / v_p, v_p, v_p, PRECISE))
+    phases.append((descent, _arc_length(descent)[-1] / v_p, v_p, 0.0, PRECISE))
+    # the gripper closes: a pause INSIDE the precise phase (not a start/end rest)
+    phases.append((np.array([grasp, grasp]), rng.uniform(0.3, 0.7), 0.0, 0.0, PRECISE))
     # lift-off: a short straight vertical acceleration, as when clearing a grasp
     tilt = rng.normal(0, 0.35, 3)  # operators do not lift off identically
     lift_off = _line(grasp, grasp + 0.03 * _unit(np.array([tilt[0], tilt[1], 1.0])))
-    phases.append((lift_off, _duration_for(lift_off, v_p, 0.25, 1.0), v_p, 0.25, TRANSITIONAL))
+    phases.append((lift_off, _duration_for(lift_off, 0.0, 0.25, 1.0), 0.0, 0.25, TRANSITIONAL))
     # agile arc: counter-clockwise from angle pi, entered moving in -y
-    centre = OBSTACLE[:2] + rng.normal(0, 0.01, 2)
-    radius = rng.uniform(0.08, 0.10)
+    # operators pass the obstacle at different distances and heights (transit-like spread)
+    centre = OBSTACLE[:2] + rng.normal(0, 0.02, 2)
+    radius = rng.uniform(0.07, 0.11)
     sweep = np.deg2rad(rng.uniform(180, 240))
-    z = OBSTACLE[2] + rng.normal(0, 0.01)
+    z = OBSTACLE[2] + rng.normal(0, 0.02)
     arc = _arc(centre, radius, np.pi, sweep, z)
     heading_in = np.array([0.0, -1.0, 0.0])
     lead_start = arc[0] - 0.12 * heading_in
@@ -220,9 +242,11 @@ def _all_transitional(rng):
     place = PLACE + rng.normal(0, 0.02, 3)
     phases = [_rest(start, rng)]
     phases.append((_bulged_line(start, way_1, rng.uniform(-0.06, 0.06), _perp(rng)),
-                   rng.uniform(1.8, 2.4), 0.0, 0.05, TRANSITIONAL))
+                   rng.uniform(1.8, 2.4), 0.0, 0.0, TRANSITIONAL))
+    # a brief hesitation at a via point (spread 3 cm): a mid-task pause that is NOT precise
+    phases.append((np.array([way_1, way_1]), rng.uniform(0.3, 0.6), 0.0, 0.0, TRANSITIONAL))
     phases.append((_bulged_line(way_1, way_2, rng.uniform(-0.06, 0.06), _perp(rng)),
-                   rng.uniform(1.8, 2.4), 0.05, 0.05, TRANSITIONAL))
+                   rng.uniform(1.8, 2.4), 0.0, 0.05, TRANSITIONAL))
     phases.append((_bulged_line(way_2, place, rng.uniform(-0.06, 0.06), _perp(rng)),
                    rng.uniform(1.8, 2.4), 0.05, 0.05, TRANSITIONAL))
     phases.extend(_tail(place, 0.05, rng, home_end))

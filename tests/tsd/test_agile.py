@@ -94,3 +94,18 @@ def test_savgol_derivative_matches_scipy():
     for deriv in (1, 2):
         ref = savgol_filter(y, 9, 3, deriv=deriv, delta=0.05, axis=0, mode="interp")
         np.testing.assert_allclose(savgol_derivative(y, 9, 3, deriv, 0.05), ref, rtol=1e-8, atol=1e-8)
+
+
+def test_edge_frames_cannot_create_centripetal_peaks():
+    from tsd.agile import clip_edge_frames
+    sig = np.r_[3.0, 2.0, 0.5, 0.2, 0.1, np.full(20, 0.1), 0.1, 0.2, 0.5, 2.0, 3.0]
+    out = clip_edge_frames(sig, 4)
+    assert out[:4].max() <= out[4] and out[-4:].max() <= out[-5]
+    np.testing.assert_array_equal(out[4:-4], sig[4:-4])
+    # a demo that starts with a jittery hook at low speed: no agile frames at the edges
+    rng = np.random.default_rng(0)
+    t = np.arange(60) / 20.0
+    line = np.stack([0.3 * t, 0.05 * t, np.zeros_like(t)], axis=1)
+    line[:3] += rng.normal(0, 3e-3, (3, 3))
+    res = agile_for_demo(line, 20.0, tsd.TSDConfig())
+    assert not res["mask"][:5].any() and not res["mask"][-5:].any()

@@ -37,7 +37,7 @@ def test_result_carries_inspection_data(planted):
     assert sal.entropy_raw.shape == sal.entropy_weighted.shape == (n_ref,)
     assert len(sal.valley_bounds) >= 1 and np.all(sal.valley_bounds[:, 0] < sal.valley_bounds[:, 1])
     assert len(sal.warping_paths) == len(sal.keypoints) == len(sal.centripetal) == 25
-    # rests are pushed up by the weighting
+    # the weighting only adds (leading/trailing rest, velocity variance)
     assert np.all(sal.entropy_weighted >= sal.entropy_raw - 1e-12)
 
 

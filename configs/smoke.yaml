@@ -5,7 +5,7 @@ figures_dir: figures/smoke
 
 demos:
   source: scripted
-  n_demos: 4
+  n_demos: 6
   seed: 0
 
 datasets:

@@ -1,0 +1,224 @@
+"""Scripted demonstrator whose motion looks like human teleoperation to the saliency detector.
+
+``generate_demos(task, n_demos, seed)`` records successful demos in the Robomimic layout
+(:class:`tsdpipe.robomimic_io.Demo`); ``replay_check(demos, env_args)`` replays recorded actions
+from recorded initial states on a fresh environment.
+
+How a demo is recorded
+----------------------
+One environment per call, made by :func:`tsdpipe.sim.make_env` with a seed derived from
+``(task, seed)``.  For each attempt: ``env.reset()``; the scene XML and flattened state are
+taken; the expert then starts from ``sim.restore(env, xml, s0)``, exactly the path a replay
+takes, so replays are bit-exact.  Each sample stores the state and observation before the
+action, the action (clipped to [-1, 1]), the observation after it, the reward and ``done``
+(1 on the last sample).  Recording stops 5-15 steps (random) after the task's own success
+check first holds, and only while it keeps holding; an attempt fails after the task's
+``max_steps``.
+
+Motion model (tsdpipe.scripted.core / tasks)
+--------------------------------------------
+A phase tracker in Cartesian space: each phase has a goal re-evaluated every step from the
+object poses, a minimum-jerk progress over a random duration with a random time warp, smooth
+via-point arcs (``sin(pi s)`` and ``sin(2 pi s)`` offsets: one or two random via points) on
+transits, a proportional OSC set-point with velocity feed-forward, the gripper pointing down
+with yaw control, brief random pauses and low-pass filtered action noise.  Per demo a "style"
+draws the operator's tempo and transit peak speeds.  Final approaches (grasp, placement,
+insertion) are slow, closed-loop on the object and noise-free enough to converge tightly
+across demos: the precise segments; transits vary widely: the transitional ones.
+
+Tasks
+-----
+lift, can, square: implemented.  tool_hang and transport: NOT implemented; ``generate_demos``
+raises NotImplementedError with the reason in ``NOT_IMPLEMENTED``:
+
+* tool_hang needs 6-DoF reorientation of grasped objects (frame picked up flat, turned upright and
+  inserted into the stand's mount; tool turned so its hole lines up with the horizontal hook), which
+  a down-pointing yaw-only tracker cannot do.
+* transport is a two-arm sequence with a mid-air handover (the bins are ~0.9 m apart, beyond one
+  arm's reach): lid off, hammer grasp and handover on robot0's side, trash to the trash bin and
+  hammer into the target bin on robot1's side; the 'opposed' bases are rotated +-90 deg about z,
+  so 'base'-frame OSC deltas must also be rotated per arm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tsdpipe import sim
+from tsdpipe.robomimic_io import Demo
+
+__all__ = ["generate_demos", "replay_check", "EXPERTS", "NOT_IMPLEMENTED", "record_demo"]
+
+NOT_IMPLEMENTED: dict[str, str] = {
+    "tool_hang": (
+        "needs 6-DoF reorientation of grasped objects, which this down-pointing, yaw-only tracker "
+        "does not do: the frame lies flat on the table and must be picked up, turned ~90 deg upright "
+        "and its tip inserted into the stand's mount (success: stand upright within 10 deg, frame tip "
+        "within 5 cm of the base and between its walls); then the tool, also lying flat, must be turned "
+        "so that its hole's axis lines up with the horizontal hook, slid onto it and released with no "
+        "gripper contact. A reliable expert needs full orientation planning and in-hand pose "
+        "tracking of both objects; not built in this session."
+    ),
+    "transport": (
+        "a coordinated two-arm sequence with a mid-air handover, not built in this session: the start "
+        "bin (y~-0.45) and the target bin (y~+0.45) are ~0.9 m apart, out of one Panda's reach from its "
+        "base (y=-0.81 / +0.81), so robot0 must take the lid off the start bin, grasp the hammer "
+        "(payload), carry it over the gap between the tables and hand it to robot1, which must first "
+        "move the trash cube from the target bin to the trash bin and then drop the hammer into the "
+        "target bin (success: payload touching the target bin's base and trash touching the trash "
+        "bin's base). Also, the 'opposed' robot bases are rotated +-90 deg about z, so OSC 'base'-frame "
+        "deltas must be rotated into each base frame (the single-arm scenes have identity base "
+        "rotation, which the tracker relies on)."
+    ),
+}
+
+
+def _experts() -> dict:
+    from tsdpipe.scripted import tasks
+
+    return {name: getattr(tasks, cls) for name, cls in EXPERTS.items() if hasattr(tasks, cls)}
+
+
+EXPERTS = {"lift": "LiftExpert", "can": "CanExpert", "square": "SquareExpert",
+           "tool_hang": "ToolHangExpert", "transport": "TransportExpert"}
+
+_TASK_SALT = {name: i for i, name in enumerate(sim.TASKS)}
+
+
+def env_seed(task: str, seed: int) -> int:
+    """Seed of the environment's initial-state randomisation for a (task, seed) pair."""
+    return int(np.random.SeedSequence([int(seed), _TASK_SALT[task], 1]).generate_state(1)[0])
+
+
+def expert_seed(task: str, seed: int, attempt: int) -> int:
+    """Seed of the expert's motion randomness for one attempt."""
+    return int(np.random.SeedSequence([int(seed), _TASK_SALT[task], 2, int(attempt)]).generate_state(1)[0])
+
+
+def _stack(dicts: list[dict]) -> dict[str, np.ndarray]:
+    return {k: np.stack([d[k] for d in dicts]) for k in dicts[0]}
+
+
+def record_demo(env, task: str, expert_seed_value: int) -> tuple[Demo | None, dict]:
+    """Run one attempt on ``env`` (reset here); the Demo if it succeeded, and attempt info."""
+    spec = sim.task_spec(task)
+    cls = _experts()[task]
+    env.reset()
+    xml = sim.model_xml(env)
+    s0 = sim.sim_state(env)
+    obs = sim.restore(env, xml, s0)
+    rng = np.random.default_rng(expert_seed_value)
+    expert = cls(env, rng)
+    extra = int(rng.integers(5, 16))
+    states, obs_l, next_l, actions, rewards = [], [], [], [], []
+    first_success = None
+    for t in range(spec.max_steps):
+        state = sim.sim_state(env)
+        action = np.clip(np.asarray(expert.act(), dtype=np.float64), -1.0, 1.0)
+        raw, reward, _, _ = env.step(action)
+        next_obs = sim.low_dim_obs(raw)
+        success = sim.is_success(env)
+        if first_success is not None and not success:
+            break  # success stopped holding: end at the last sample where it held
+        states.append(state)
+        obs_l.append(obs)
+        next_l.append(next_obs)
+        actions.append(action)
+        rewards.append(float(reward))
+        obs = next_obs
+        if success and first_success is None:
+            first_success = t
+        if first_success is not None and t - first_success >= extra:
+            break
+    info = {"expert_seed": expert_seed_value, "steps": len(actions), "first_success": first_success,
+            "phase": getattr(expert.trackers[0].phase, "name", "done")}
+    if first_success is None:
+        return None, info
+    n = len(actions)
+    dones = np.zeros(n, dtype=np.int64)
+    dones[-1] = 1
+    demo = Demo(
+        actions=np.stack(actions),
+        states=np.stack(states),
+        obs=_stack(obs_l),
+        next_obs=_stack(next_l),
+        rewards=np.asarray(rewards, dtype=np.float64),
+        dones=dones,
+        model_file=xml,
+        attrs={"expert_seed": int(expert_seed_value), "source": "scripted",
+               "first_success_step": int(first_success)},
+    )
+    return demo, info
+
+
+def generate_demos(task: str, n_demos: int, seed: int, *, max_attempts: int | None = None,
+                   progress: bool = True) -> tuple[list[Demo], dict]:
+    """Successful scripted demos of a task, deterministic for (task, seed).
+
+    Returns the demos and stats ``{task, seed, attempts, successes, success_rate, mean_length,
+    lengths}``.  RuntimeError if ``n_demos`` successes are not reached within ``max_attempts``
+    (default ``3 * n_demos + 10``); NotImplementedError for tasks without an expert.
+    """
+    sim.task_spec(task)
+    if task in NOT_IMPLEMENTED or task not in _experts():
+        raise NotImplementedError(f"scripted expert for {task!r}: {NOT_IMPLEMENTED.get(task, 'not implemented')}")
+    if n_demos < 0:
+        raise ValueError("n_demos must be >= 0")
+    if max_attempts is None:
+        max_attempts = 3 * n_demos + 10
+    from tqdm import tqdm
+
+    env = sim.make_env(sim.env_args_for(task), seed=env_seed(task, seed))
+    demos: list[Demo] = []
+    attempts = 0
+    bar = tqdm(total=n_demos, desc=f"scripted {task}", unit="demo", disable=not progress)
+    try:
+        while len(demos) < n_demos and attempts < max_attempts:
+            demo, _ = record_demo(env, task, expert_seed(task, seed, attempts))
+            attempts += 1
+            if demo is not None:
+                demo.attrs["attempt"] = attempts - 1
+                demos.append(demo)
+            bar.set_postfix(attempts=attempts, rate=f"{len(demos) / attempts:.0%}", refresh=False)
+            bar.update(1 if demo is not None else 0)
+    finally:
+        bar.close()
+        env.close()
+    if len(demos) < n_demos:
+        raise RuntimeError(
+            f"scripted {task}: only {len(demos)} of {n_demos} successful demos in {attempts} attempts "
+            f"(max_attempts={max_attempts}, seed={seed})")
+    lengths = [d.num_samples for d in demos]
+    stats = {
+        "task": task,
+        "seed": int(seed),
+        "attempts": attempts,
+        "successes": len(demos),
+        "success_rate": (len(demos) / attempts) if attempts else 0.0,
+        "mean_length": float(np.mean(lengths)) if lengths else 0.0,
+        "lengths": lengths,
+    }
+    return demos, stats
+
+
+def replay_check(demos: list[Demo], env_args: dict) -> dict:
+    """Replay each demo's actions from its recorded initial state on one fresh environment.
+
+    Returns ``{"replayed", "succeeded", "replay_success_share", "failures"}``; ``failures``
+    lists the indices (in ``demos``) whose replay never reached success.
+    """
+    env = sim.make_env(env_args, seed=0)
+    failures = []
+    try:
+        for i, demo in enumerate(demos):
+            if not sim.replay_actions(env, demo.model_file, demo.states[0], demo.actions):
+                failures.append(i)
+    finally:
+        env.close()
+    n = len(demos)
+    return {
+        "replayed": n,
+        "succeeded": n - len(failures),
+        "replay_success_share": (n - len(failures)) / n if n else 0.0,
+        "failures": failures,
+    }

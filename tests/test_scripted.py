@@ -1,0 +1,114 @@
+"""Scripted demonstrator: success, Robomimic layout, determinism and bit-exact replay.
+
+Real robosuite; each implemented task generates 2 demos once per module (a few seconds each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tsdpipe import sim
+from tsdpipe.scripted import NOT_IMPLEMENTED, generate_demos, replay_check
+
+SEED = 7
+TASKS = ["lift", "can", "square"]
+REQUIRED_OBS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+
+
+@pytest.fixture(scope="module", params=TASKS)
+def generated(request):
+    task = request.param
+    demos, stats = generate_demos(task, 2, SEED, progress=False)
+    return task, demos, stats
+
+
+def test_successful_demos_and_stats(generated):
+    task, demos, stats = generated
+    assert len(demos) == 2
+    assert stats["task"] == task and stats["seed"] == SEED
+    assert stats["successes"] == 2 and stats["attempts"] >= 2
+    assert stats["success_rate"] == pytest.approx(2 / stats["attempts"])
+    assert stats["lengths"] == [d.num_samples for d in demos]
+    assert stats["mean_length"] == pytest.approx(np.mean(stats["lengths"]))
+    for demo in demos:
+        assert 0 < demo.num_samples <= sim.task_spec(task).max_steps
+        assert demo.model_file.startswith("<mujoco")
+        assert "expert_seed" in demo.attrs
+
+
+def test_layout(generated):
+    task, demos, _ = generated
+    spec = sim.task_spec(task)
+    for demo in demos:
+        T = demo.num_samples
+        assert demo.actions.shape == (T, spec.action_dim)
+        assert np.all(np.abs(demo.actions) <= 1.0) and np.all(np.isfinite(demo.actions))
+        assert demo.states.ndim == 2 and demo.states.shape[0] == T
+        assert demo.rewards.shape == (T,)
+        assert demo.dones.shape == (T,) and demo.dones[-1] == 1 and demo.dones[:-1].sum() == 0
+        assert set(REQUIRED_OBS) <= set(demo.obs)
+        assert set(demo.obs) == set(demo.next_obs)
+        for key in demo.obs:
+            assert demo.obs[key].shape[0] == T and demo.next_obs[key].shape[0] == T
+            np.testing.assert_array_equal(demo.next_obs[key][:-1], demo.obs[key][1:])
+
+
+def test_replay_reproduces_demo_and_ends_in_success(generated):
+    task, demos, _ = generated
+    env = sim.make_env(sim.env_args_for(task), seed=0)
+    try:
+        demo = demos[0]
+        sim.restore(env, demo.model_file, demo.states[0])
+        for t, action in enumerate(demo.actions):
+            np.testing.assert_array_equal(sim.sim_state(env), demo.states[t])
+            raw, _, _, _ = env.step(action)
+        np.testing.assert_array_equal(sim.low_dim_obs(raw)["robot0_eef_pos"], demo.next_obs["robot0_eef_pos"][-1])
+        assert sim.is_success(env)
+    finally:
+        env.close()
+
+
+def test_deterministic(generated):
+    task, demos, _ = generated
+    # the same (task, seed) again: its first demo must be the same bit for bit
+    again, stats = generate_demos(task, 1, SEED, progress=False)
+    assert stats["attempts"] == demos[0].attrs["attempt"] + 1
+    np.testing.assert_array_equal(again[0].actions, demos[0].actions)
+    np.testing.assert_array_equal(again[0].states, demos[0].states)
+    np.testing.assert_array_equal(again[0].obs["robot0_eef_pos"], demos[0].obs["robot0_eef_pos"])
+    assert again[0].model_file == demos[0].model_file
+
+
+def test_replay_on_fresh_env(generated):
+    task, demos, _ = generated
+    report = replay_check(demos, sim.env_args_for(task))
+    assert report["replay_success_share"] == 1.0, report
+    assert report["failures"] == [] and report["replayed"] == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", TASKS)
+def test_deterministic_full_rerun(task):
+    a, sa = generate_demos(task, 2, SEED + 1, progress=False)
+    b, sb = generate_demos(task, 2, SEED + 1, progress=False)
+    assert sa == sb
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.actions, y.actions)
+        np.testing.assert_array_equal(x.states, y.states)
+
+
+def test_unknown_task():
+    with pytest.raises(ValueError):
+        generate_demos("no_such_task", 1, 0, progress=False)
+
+
+@pytest.mark.parametrize("task", sorted(NOT_IMPLEMENTED))
+def test_not_implemented_tasks_raise(task):
+    with pytest.raises(NotImplementedError, match=task):
+        generate_demos(task, 1, 0, progress=False)
+
+
+def test_runtime_error_when_attempts_run_out():
+    with pytest.raises(RuntimeError, match="successful demos"):
+        generate_demos("lift", 1, 0, max_attempts=0, progress=False)

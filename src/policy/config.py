@@ -1,0 +1,304 @@
+"""Every hyperparameter of the CNN Diffusion Policy, in one dataclass.
+
+``PolicyConfig()`` is the CPU default (a small UNet and a short, fast-learning schedule chosen
+by measurement on a 2-core machine, see ``CPU_MEASUREMENTS``); ``PolicyConfig.paper()`` is the
+configuration of Chi et al. (2023) for low-dimensional observations. ``from_dict`` / ``to_dict``
+make any field overridable from YAML or ``--set key=value``; an unknown field is an error that
+names it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+DEFAULT_OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+
+# Measurements behind the CPU defaults. Machine: 2 CPU cores shared with running simulations
+# (load 2-4), torch 2.13 CPU, 1 torch thread; data: 100 scripted Lift demos (8521 frames).
+# Equal wall time (100 s of training, constant LR after warm-up), loss of the EMA policy on
+# 4 x 512 fixed windows with fixed noise (lower is better):
+#   lr 1e-4, warm-up 500, batch 256 (reference settings): 199 steps, 0.505 s/step, loss 0.927
+#   lr 3e-4, warm-up 50,  batch 256:                      168 steps, 0.597 s/step, loss 0.210
+#   lr 1e-3, warm-up 50,  batch 256:                      170 steps, 0.591 s/step, loss 0.118
+#   lr 1e-3, warm-up 50,  batch 64:                       553 steps, 0.181 s/step, loss 0.068
+# -> lr 1e-3, 50 warm-up steps, batch 64; 3000 steps is ~7.5-9 CPU-minutes (0.148-0.18 s/step).
+# down_dims 64/128/256 as the reference measurement found 32/64/128 worse per minute.
+# Result with these defaults (non-fused AdamW at the time, same machine): 3000 steps in 524 s
+# (366 samples/s, final loss 0.036), 20/20 Lift successes (eval seed 0, episodes 0-19; the
+# reference settings reached 75% at 10 CPU-min, 100% at ~20). train_steps=1500 (fused AdamW):
+# 218 s of training, final loss 0.048, also 20/20 (episodes 43-304 steps). With fused AdamW
+# a step takes 0.148 s and time outside forward+backward is 9% (benchmarks/policy_throughput.py).
+CPU_MEASUREMENTS = {
+    "lr1e-4_warm500_bs256": {"steps_in_100s": 199, "s_per_step": 0.505, "ema_eval_loss": 0.927},
+    "lr3e-4_warm50_bs256": {"steps_in_100s": 168, "s_per_step": 0.597, "ema_eval_loss": 0.210},
+    "lr1e-3_warm50_bs256": {"steps_in_100s": 170, "s_per_step": 0.591, "ema_eval_loss": 0.118},
+    "lr1e-3_warm50_bs64": {"steps_in_100s": 553, "s_per_step": 0.181, "ema_eval_loss": 0.068},
+}
+
+
+@dataclass
+class PolicyConfig:
+    """Hyperparameters of training and inference.
+
+    Observation / action windows (all lengths in control steps at 20 Hz)
+    ---------------------------------------------------------------------
+    obs_keys : low-dim observation keys concatenated (in this order) into the observation
+        vector. For two-arm tasks the ``robot1_`` equivalents of every ``robot0_`` key are added
+        (see ``resolved_obs_keys``).
+    horizon : length of the predicted action sequence (steps).
+    n_obs_steps : observation frames the policy is conditioned on (the current one and
+        ``n_obs_steps - 1`` before it).
+    n_action_steps : actions executed per inference, starting at the current step.
+
+    Network (1-D temporal conditional UNet)
+    ---------------------------------------
+    down_dims : channels of each UNet level (the sequence is halved between levels).
+    kernel_size : temporal convolution kernel (steps).
+    n_groups : GroupNorm groups.
+    diffusion_step_embed_dim : width of the sinusoidal diffusion-step embedding (features).
+    Conditioning: FiLM (per-channel scale and bias) from [step embedding ⊕ flattened
+    normalized observation window of ``n_obs_steps`` frames] ("global conditioning").
+
+    Diffusion
+    ---------
+    num_train_timesteps : DDPM noise levels used in training.
+    beta_schedule : diffusers beta schedule name.
+    prediction_type : what the network predicts ("epsilon" or "sample").
+    clip_sample : clip the denoised sample to [-1, 1] (the normalized action range).
+    num_inference_steps : DDIM denoising steps at inference.
+    ddim_eta : DDIM stochasticity (0 = deterministic given the initial noise).
+
+    EMA (power-law warm-up: decay = 1 - (1 + step / ema_inv_gamma) ** -ema_power,
+    clamped to [ema_min_decay, ema_max_decay])
+    ---------------------------------------------------------------------------------
+    ema_power, ema_inv_gamma, ema_min_decay, ema_max_decay : as in the formula (unitless).
+    ema_update_after_step : optimizer steps before the EMA starts averaging (it copies until then).
+
+    Optimisation
+    ------------
+    lr : peak AdamW learning rate (per step).
+    weight_decay : AdamW decoupled weight decay.
+    betas : AdamW (beta1, beta2).
+    lr_warmup_steps : linear warm-up from 0 to ``lr`` (optimizer steps).
+    lr_schedule : "cosine" (to 0 at ``train_steps``) or "constant" (after warm-up).
+    batch_size : windows per optimizer step.
+    train_steps : optimizer steps in total.
+    grad_clip_norm : gradient-norm clip (0 = none).
+
+    Bookkeeping
+    -----------
+    checkpoint_every : optimizer steps between resumable checkpoints (0 = only at the end).
+    log_every : steps per point of the loss curve (mean loss over those steps).
+    seed : seed of initialisation, data sampling and diffusion noise.
+    device : "auto" (CUDA when present, else CPU), "cpu", "cuda", "cuda:1"...
+    num_threads : torch CPU threads (0 = leave torch's default).
+    """
+
+    obs_keys: tuple[str, ...] = DEFAULT_OBS_KEYS
+    horizon: int = 16
+    n_obs_steps: int = 2
+    n_action_steps: int = 8
+
+    down_dims: tuple[int, ...] = (64, 128, 256)
+    kernel_size: int = 5
+    n_groups: int = 8
+    diffusion_step_embed_dim: int = 128
+
+    num_train_timesteps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: str = "epsilon"
+    clip_sample: bool = True
+    num_inference_steps: int = 10
+    ddim_eta: float = 0.0
+
+    ema_power: float = 0.75
+    ema_inv_gamma: float = 1.0
+    ema_min_decay: float = 0.0
+    ema_max_decay: float = 0.9999
+    ema_update_after_step: int = 0
+
+    lr: float = 1e-3
+    weight_decay: float = 1e-6
+    betas: tuple[float, float] = (0.95, 0.999)
+    lr_warmup_steps: int = 50
+    lr_schedule: str = "cosine"
+    batch_size: int = 64
+    train_steps: int = 3000
+    grad_clip_norm: float = 0.0
+
+    checkpoint_every: int = 500
+    log_every: int = 50
+    seed: int = 0
+    device: str = "auto"
+    num_threads: int = 0
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def paper(cls, **overrides: Any) -> "PolicyConfig":
+        """Chi et al. (2023) low-dim CNN settings: 256/512/1024 UNet, lr 1e-4, batch 256."""
+        base = dict(down_dims=(256, 512, 1024), diffusion_step_embed_dim=256, lr=1e-4,
+                    lr_warmup_steps=500, batch_size=256, train_steps=500_000,
+                    checkpoint_every=10_000, log_every=500, num_inference_steps=100)
+        base.update(overrides)
+        return cls.from_dict(base)
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        return [f.name for f in dataclasses.fields(cls)]
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any] | None, base: "PolicyConfig | None" = None) -> "PolicyConfig":
+        """A config from ``base`` (default: CPU defaults) with ``values`` overriding fields.
+
+        ValueError naming the key for an unknown field or a value of the wrong kind.
+        """
+        values = dict(values or {})
+        if "preset" in values:
+            preset = values.pop("preset")
+            if preset == "paper":
+                base = cls.paper()
+            elif preset in ("cpu", "default"):
+                base = cls()
+            else:
+                raise ValueError(f"unknown config preset {preset!r} (known: 'cpu', 'paper')")
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f"unknown policy config key(s): {', '.join(unknown)} "
+                             f"(known: {', '.join(sorted(known))})")
+        current = dataclasses.asdict(base) if base is not None else {}
+        current.update(values)
+        kwargs = {}
+        defaults = cls()
+        for name, f in known.items():
+            if name not in current:
+                continue
+            kwargs[name] = _coerce(name, current[name], getattr(defaults, name))
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    def replace(self, **values: Any) -> "PolicyConfig":
+        return type(self).from_dict(values, base=self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON/YAML-friendly dict (tuples become lists)."""
+        out = {}
+        for k, v in dataclasses.asdict(self).items():
+            out[k] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    def validate(self) -> None:
+        def need(cond: bool, msg: str) -> None:
+            if not cond:
+                raise ValueError(f"policy config: {msg}")
+
+        need(len(self.obs_keys) > 0, "obs_keys must not be empty")
+        need(self.n_obs_steps >= 1, "n_obs_steps must be >= 1")
+        need(self.n_action_steps >= 1, "n_action_steps must be >= 1")
+        need(self.n_obs_steps - 1 + self.n_action_steps <= self.horizon,
+             "n_obs_steps - 1 + n_action_steps must be <= horizon")
+        need(len(self.down_dims) >= 1, "down_dims must not be empty")
+        need(self.horizon % (2 ** (len(self.down_dims) - 1)) == 0,
+             f"horizon ({self.horizon}) must be divisible by 2**(len(down_dims)-1)")
+        need(all(d % self.n_groups == 0 for d in self.down_dims), "down_dims must be multiples of n_groups")
+        need(self.kernel_size % 2 == 1, "kernel_size must be odd")
+        need(self.diffusion_step_embed_dim % 2 == 0, "diffusion_step_embed_dim must be even")
+        need(self.prediction_type in ("epsilon", "sample"), "prediction_type must be 'epsilon' or 'sample'")
+        need(1 <= self.num_inference_steps <= self.num_train_timesteps,
+             "num_inference_steps must be in [1, num_train_timesteps]")
+        need(self.lr_schedule in ("cosine", "constant"), "lr_schedule must be 'cosine' or 'constant'")
+        need(self.batch_size >= 1 and self.train_steps >= 0, "batch_size >= 1 and train_steps >= 0")
+        need(self.log_every >= 1, "log_every must be >= 1")
+        need(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
+        need(0.0 <= self.ema_min_decay <= self.ema_max_decay <= 1.0, "0 <= ema_min_decay <= ema_max_decay <= 1")
+        need(len(self.betas) == 2, "betas must have two values")
+
+    # ------------------------------------------------------------------ helpers
+    def resolved_obs_keys(self, n_arms: int = 1) -> list[str]:
+        """``obs_keys`` plus, for each further arm, the ``robotN_`` equivalents of ``robot0_`` keys."""
+        keys = list(self.obs_keys)
+        for arm in range(1, n_arms):
+            for k in self.obs_keys:
+                if k.startswith("robot0_"):
+                    extra = f"robot{arm}_" + k[len("robot0_"):]
+                    if extra not in keys:
+                        keys.append(extra)
+        return keys
+
+    def ema_decay(self, step: int) -> float:
+        """EMA decay after ``step`` optimizer steps (power-law warm-up)."""
+        step = step - self.ema_update_after_step - 1
+        if step <= 0:
+            return 0.0
+        value = 1.0 - (1.0 + step / self.ema_inv_gamma) ** -self.ema_power
+        return float(min(max(value, self.ema_min_decay), self.ema_max_decay))
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """Convert ``value`` (from YAML or a ``--set`` string) to the kind of ``default``."""
+    try:
+        if isinstance(default, bool):
+            if isinstance(value, str):
+                low = value.strip().lower()
+                if low in ("1", "true", "yes", "on"):
+                    return True
+                if low in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError(value)
+            return bool(value)
+        if isinstance(default, tuple):
+            if isinstance(value, str):
+                text = value.strip()
+                parsed = json.loads(text) if text.startswith("[") else [s.strip() for s in text.split(",") if s.strip()]
+                value = parsed
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(value)
+            kind = type(default[0]) if default else str
+            return tuple(kind(v) for v in value)
+        if isinstance(default, int):
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            return int(float(value)) if isinstance(value, str) and "e" in value.lower() else int(value)
+        if isinstance(default, float):
+            return float(value)
+        if isinstance(default, str):
+            return str(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"policy config key {name!r}: bad value {value!r} "
+                         f"(expected {type(default).__name__})") from None
+    return value
+
+
+def parse_set(items: Sequence[str]) -> dict[str, str]:
+    """``["lr=3e-4", "down_dims=64,128,256"]`` -> dict; ValueError for an item without '='."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        key, value = item.split("=", 1)
+        out[key.strip()] = value.strip()
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PolicyConfig:
+    """CPU defaults, then a YAML file's keys, then ``overrides`` (``--set``)."""
+    values: dict[str, Any] = {}
+    if path is not None:
+        import yaml
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such config file")
+        loaded = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{path}: a policy config must be a mapping of keys to values")
+        values.update(loaded)
+    cfg = PolicyConfig.from_dict(values)
+    if overrides:
+        cfg = PolicyConfig.from_dict(dict(overrides), base=cfg)
+    return cfg

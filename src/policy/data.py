@@ -1,0 +1,171 @@
+"""Sequence windows over a Robomimic-format demonstration file, held in memory.
+
+Every demo (or segment, in files of segments) is one episode. A window is ``horizon``
+consecutive steps of actions whose first ``n_obs_steps`` observations condition the policy.
+Windows may start up to ``pad_before = n_obs_steps - 1`` steps before an episode and end up to
+``pad_after = n_action_steps - 1`` steps after it; those steps repeat the episode's first /
+last frame (diffusion_policy's SequenceSampler). An episode too short for even one such window
+still yields one window (start ``-pad_before``, padded at the end) and is counted in
+``n_short_episodes``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from tsdpipe import robomimic_io, sim
+
+
+def obs_keys_for(cfg, env_args: dict | None) -> list[str]:
+    """The config's observation keys resolved for the task's number of arms."""
+    n_arms = 1
+    if env_args is not None:
+        try:
+            n_arms = len(sim.task_of_env_args(env_args).robots)
+        except ValueError:
+            n_arms = 1
+    return cfg.resolved_obs_keys(n_arms)
+
+
+class SequenceDataset:
+    """All windows of a demo file.
+
+    Attributes
+    ----------
+    obs : (N, D) float32, concatenated observations of every frame of every episode.
+    actions : (N, A) float32.
+    episode_starts, episode_lengths : (E,) int64 offsets into ``obs`` / ``actions``.
+    windows : (W, 3) int64 rows ``(episode_start, episode_length, start)``, ``start`` relative
+        to the episode (may be negative: padding before).
+    """
+
+    def __init__(self, path: str | Path, obs_keys: Sequence[str], horizon: int, n_obs_steps: int,
+                 n_action_steps: int, demo_names: Sequence[str] | None = None):
+        self.path = Path(path)
+        self.obs_keys = list(obs_keys)
+        self.horizon = int(horizon)
+        self.n_obs_steps = int(n_obs_steps)
+        self.n_action_steps = int(n_action_steps)
+        self.env_args = robomimic_io.read_env_args(path)
+        wanted = set(demo_names) if demo_names is not None else None
+
+        obs_parts, act_parts, lengths, names = [], [], [], []
+        self.key_dims: dict[str, int] = {}
+        self.n_empty_episodes = 0
+        for name, demo in robomimic_io.iter_demos(path):
+            if wanted is not None and name not in wanted:
+                continue
+            missing = [k for k in self.obs_keys if k not in demo.obs]
+            if missing:
+                raise KeyError(f"{self.path}: data/{name}/obs has no key {missing[0]!r} "
+                               f"(has: {', '.join(sorted(demo.obs))})")
+            if demo.num_samples == 0:
+                self.n_empty_episodes += 1
+                continue
+            parts = []
+            for k in self.obs_keys:
+                v = np.asarray(demo.obs[k], dtype=np.float32).reshape(demo.num_samples, -1)
+                if self.key_dims.setdefault(k, v.shape[1]) != v.shape[1]:
+                    raise ValueError(f"{self.path}: data/{name}/obs/{k} has {v.shape[1]} features, "
+                                     f"other demos {self.key_dims[k]}")
+                parts.append(v)
+            obs_parts.append(np.concatenate(parts, axis=1))
+            act_parts.append(np.asarray(demo.actions, dtype=np.float32).reshape(demo.num_samples, -1))
+            lengths.append(demo.num_samples)
+            names.append(name)
+        if not lengths:
+            raise ValueError(f"{self.path}: no non-empty demos to train on")
+        self.demo_names = names
+        self.obs = np.concatenate(obs_parts, axis=0)
+        self.actions = np.concatenate(act_parts, axis=0)
+        self.episode_lengths = np.asarray(lengths, dtype=np.int64)
+        self.episode_starts = np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]).astype(np.int64)
+        self.windows, self.n_short_episodes = self._make_windows()
+        self._torch_cache: dict = {}
+
+    # ------------------------------------------------------------------ windows
+    @property
+    def pad_before(self) -> int:
+        return self.n_obs_steps - 1
+
+    @property
+    def pad_after(self) -> int:
+        return self.n_action_steps - 1
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.obs.shape[1])
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.actions.shape[1])
+
+    def __len__(self) -> int:
+        return int(len(self.windows))
+
+    def _make_windows(self) -> tuple[np.ndarray, int]:
+        rows, short = [], 0
+        for start, length in zip(self.episode_starts, self.episode_lengths):
+            first = -self.pad_before
+            last = int(length) - self.horizon + self.pad_after
+            if last < first:
+                short += 1
+                last = first
+            s = np.arange(first, last + 1, dtype=np.int64)
+            rows.append(np.stack([np.full_like(s, start), np.full_like(s, length), s], axis=1))
+        return np.concatenate(rows, axis=0), short
+
+    def frame_indices(self, window_ids: np.ndarray) -> np.ndarray:
+        """(B, horizon) global frame indices of windows, edges repeated."""
+        w = self.windows[np.asarray(window_ids, dtype=np.int64)]
+        t = w[:, 2:3] + np.arange(self.horizon)[None, :]
+        t = np.clip(t, 0, w[:, 1:2] - 1)
+        return t + w[:, 0:1]
+
+    def get(self, window_ids) -> dict[str, np.ndarray]:
+        """Numpy windows: {"obs": (B, n_obs_steps, D), "action": (B, horizon, A)}."""
+        idx = self.frame_indices(np.atleast_1d(window_ids))
+        return {"obs": self.obs[idx[:, : self.n_obs_steps]], "action": self.actions[idx]}
+
+    # ------------------------------------------------------------------ fast torch sampling
+    def _tensors(self, device: torch.device):
+        key = str(device)
+        if key not in self._torch_cache:
+            self._torch_cache[key] = (
+                torch.as_tensor(self.obs, device=device),
+                torch.as_tensor(self.actions, device=device),
+                torch.as_tensor(self.windows, device=device),
+                torch.arange(self.horizon, device=device),
+            )
+        return self._torch_cache[key]
+
+    def sample_batch(self, batch_size: int, generator: torch.Generator,
+                     device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+        """A batch of windows drawn uniformly (with replacement) by a CPU ``generator``.
+
+        The draw happens on the CPU generator (so it is the same on any device); the gather
+        runs on ``device`` where the data is cached.
+        """
+        device = torch.device(device)
+        obs, actions, windows, steps = self._tensors(device)
+        ids = torch.randint(0, len(self.windows), (batch_size,), generator=generator).to(device)
+        w = windows[ids]
+        t = torch.minimum(torch.clamp(w[:, 2:3] + steps[None, :], min=0), w[:, 1:2] - 1) + w[:, 0:1]
+        return {"obs": obs[t[:, : self.n_obs_steps]], "action": actions[t]}
+
+    def summary(self) -> dict:
+        return {
+            "path": str(self.path),
+            "episodes": int(len(self.episode_lengths)),
+            "frames": int(len(self.obs)),
+            "windows": int(len(self.windows)),
+            "short_episodes": int(self.n_short_episodes),
+            "empty_episodes": int(self.n_empty_episodes),
+            "obs_keys": self.obs_keys,
+            "obs_dim": self.obs_dim,
+            "action_dim": self.action_dim,
+        }

@@ -1,0 +1,231 @@
+"""Closed-loop rollouts of a trained policy in robosuite.
+
+The task is the one the demo file's ``env_args`` describe (``sim.make_env``). Episode ``i`` of
+seed ``s`` starts from the initial state of ``sim.make_env(env_args, seed=10_000 + i + 1000*s)``
+and its first ``reset()``; the scripted demos come from other (hashed) seeds, so evaluation
+scenes are distinct from the training demos. An episode ends at the task's own success check
+(``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
+
+Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
+lockstep; at every chunk boundary the policy is called once for all active environments, then
+each executes its ``n_action_steps`` actions. Finished slots are refilled at the next boundary,
+so all slots stay in phase. Episodes are spread over ``workers`` processes (spawn).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from tsdpipe import robomimic_io, sim
+from tsdpipe.cli_util import write_json
+
+EVAL_SEED_BASE = 10_000
+# Default cap of lockstep envs per worker (memory): at 16 envs the DDIM-10 policy of the CPU
+# config took 19% of env time, at 32 13% (benchmarks/policy_rollout.py).
+MAX_DEFAULT_LOCKSTEP_ENVS = 32
+
+
+def episode_env_seed(episode: int, seed: int) -> int:
+    return EVAL_SEED_BASE + int(episode) + 1000 * int(seed)
+
+
+def _obs_vector(obs: dict, keys) -> np.ndarray:
+    missing = [k for k in keys if k not in obs]
+    if missing:
+        raise KeyError(f"environment observation has no key {missing[0]!r}")
+    return np.concatenate([np.asarray(obs[k], dtype=np.float32).reshape(-1) for k in keys])
+
+
+def _render(env, size: int) -> np.ndarray:
+    return np.asarray(env.sim.render(width=size, height=size, camera_name="agentview"))[::-1].copy()
+
+
+def _write_gif(frames: list, path: Path, fps: int = 20) -> None:
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+
+
+class _Slot:
+    def __init__(self, episode: int, seed: int, env, obs: np.ndarray, n_obs: int, record: bool):
+        self.episode, self.env_seed, self.env = episode, seed, env
+        self.history = deque([obs] * n_obs, maxlen=n_obs)
+        self.steps, self.success, self.done = 0, False, False
+        self.frames: list | None = [] if record else None
+
+
+def run_episodes(job: dict) -> dict:
+    """Worker entry point (module level, spawn-safe): roll out ``job['episodes']``."""
+    import torch
+
+    from policy.model import load_policy
+
+    threads = int(job.get("threads") or 0)
+    if threads > 0:
+        torch.set_num_threads(threads)
+    policy, meta = load_policy(job["policy"], job.get("device", "auto"))
+    cfg = policy.cfg
+    keys = meta["obs_keys"]
+    env_args = job["env_args"]
+    max_steps = int(job["max_steps"])
+    video_eps = set(job.get("video_episodes", []))
+    video_dir = Path(job["video_dir"]) if job.get("video_dir") else None
+    n_inference = job.get("num_inference_steps")
+    gen = torch.Generator(device=policy.device).manual_seed(int(job["seed"]) * 1_000_003 + int(job["episodes"][0] if job["episodes"] else 0))
+
+    pending = deque(job["episodes"])
+    slots: list[_Slot] = []
+    results, notes = [], []
+    t_policy = t_env = t_setup = 0.0
+    env_steps = inference_calls = 0
+    t_start = time.perf_counter()
+    while pending or slots:
+        t0 = time.perf_counter()
+        while pending and len(slots) < job["envs_per_worker"]:
+            ep = pending.popleft()
+            seed = episode_env_seed(ep, job["seed"])
+            record = ep in video_eps
+            env = None
+            if record:
+                try:
+                    env = sim.make_env(env_args, seed=seed, render=True)
+                    raw = env.reset()
+                    _render(env, 8)
+                except Exception as err:  # noqa: BLE001 - no GL backend: record without video
+                    notes.append(f"episode {ep}: no video ({type(err).__name__}: {str(err)[:120]})")
+                    record = False
+                    if env is not None:
+                        env.close()
+                    env = None
+            if env is None:
+                env = sim.make_env(env_args, seed=seed)
+                raw = env.reset()
+            slot = _Slot(ep, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), cfg.n_obs_steps, record)
+            if slot.frames is not None:
+                slot.frames.append(_render(env, job.get("video_size", 256)))
+            slots.append(slot)
+        t1 = time.perf_counter()
+        obs = torch.from_numpy(np.stack([np.stack(s.history) for s in slots]))
+        actions = policy.predict_action(obs, generator=gen, num_inference_steps=n_inference).cpu().numpy()
+        inference_calls += 1
+        t2 = time.perf_counter()
+        for slot, chunk in zip(slots, actions):
+            for a in chunk:
+                raw, _, _, _ = slot.env.step(a.astype(np.float64))
+                slot.steps += 1
+                env_steps += 1
+                slot.history.append(_obs_vector(sim.low_dim_obs(raw), keys))
+                if slot.frames is not None:
+                    slot.frames.append(_render(slot.env, job.get("video_size", 256)))
+                if sim.is_success(slot.env):
+                    slot.success = slot.done = True
+                elif slot.steps >= max_steps:
+                    slot.done = True
+                if slot.done:
+                    break
+        t3 = time.perf_counter()
+        still = []
+        for slot in slots:
+            if not slot.done:
+                still.append(slot)
+                continue
+            slot.env.close()
+            entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success,
+                     "steps": slot.steps}
+            if slot.frames and video_dir is not None:
+                video_dir.mkdir(parents=True, exist_ok=True)
+                path = video_dir / f"episode_{slot.episode:04d}.gif"
+                try:
+                    _write_gif(slot.frames, path)
+                    entry["video"] = str(path)
+                except Exception as err:  # noqa: BLE001
+                    notes.append(f"episode {slot.episode}: video not written ({err})")
+            results.append(entry)
+        slots = still
+        t_setup += t1 - t0
+        t_policy += t2 - t1
+        t_env += (t3 - t2) + (time.perf_counter() - t3)
+    return {"results": results, "notes": notes, "policy_s": t_policy, "env_s": t_env, "setup_s": t_setup,
+            "env_steps": env_steps, "inference_calls": inference_calls,
+            "wall_s": time.perf_counter() - t_start}
+
+
+def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int = 0, *,
+             out: str | Path | None = None, workers: int = 1, envs_per_worker: int | None = None,
+             max_steps: int | None = None, device: str = "auto", num_inference_steps: int | None = None,
+             video_episodes: int = 0, video_dir: str | Path | None = None, threads: int = 1) -> dict:
+    """Roll out ``episodes`` episodes; return (and write to ``out``) the evaluation summary.
+
+    threads : torch CPU threads per worker. 1 by default: the batched network is small, and on
+        cores shared with the simulators more threads made inference ~3x slower (measured).
+    """
+    from policy.model import load_policy
+
+    if episodes < 1:
+        raise ValueError("--episodes must be >= 1")
+    if workers < 1:
+        raise ValueError("--workers must be >= 1")
+    env_args = robomimic_io.read_env_args(data)
+    spec = sim.task_of_env_args(env_args)
+    _, meta = load_policy(policy_path, "cpu")  # validates the file before spawning workers
+    steps = int(max_steps) if max_steps else spec.max_steps
+    workers = min(workers, episodes)
+    per_worker = -(-episodes // workers)
+    envs = int(envs_per_worker) if envs_per_worker else min(per_worker, MAX_DEFAULT_LOCKSTEP_ENVS)
+    ids = list(range(episodes))
+    chunks = [ids[w::workers] for w in range(workers)]
+    if video_episodes and video_dir is None and out is not None:
+        video_dir = Path(out).with_suffix("").parent / (Path(out).stem + "_videos")
+    jobs = [{"policy": str(policy_path), "env_args": env_args, "episodes": c, "seed": seed,
+             "max_steps": steps, "envs_per_worker": envs, "device": device, "threads": int(threads),
+             "num_inference_steps": num_inference_steps,
+             "video_episodes": list(range(video_episodes)), "video_dir": str(video_dir) if video_dir else None}
+            for c in chunks]
+    t0 = time.perf_counter()
+    if workers == 1:
+        parts = [run_episodes(jobs[0])]
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            parts = pool.map(run_episodes, jobs)
+    wall = time.perf_counter() - t0
+    results = sorted((r for p in parts for r in p["results"]), key=lambda r: r["episode"])
+    successes = sum(r["success"] for r in results)
+    policy_s = sum(p["policy_s"] for p in parts)
+    env_s = sum(p["env_s"] for p in parts)
+    setup_s = sum(p["setup_s"] for p in parts)
+    env_steps = sum(p["env_steps"] for p in parts)
+    summary = {
+        "task": spec.name,
+        "policy": str(policy_path),
+        "data": str(data),
+        "seed": int(seed),
+        "episodes": len(results),
+        "successes": int(successes),
+        "success_rate": successes / len(results),
+        "max_steps": steps,
+        "per_episode": results,
+        "wall_s": wall,
+        "env_steps": env_steps,
+        "env_steps_per_s": env_steps / wall if wall > 0 else None,
+        "env_steps_per_s_per_worker": env_steps / (policy_s + env_s) if policy_s + env_s > 0 else None,
+        "policy_time_share": policy_s / (policy_s + env_s) if policy_s + env_s > 0 else None,
+        "policy_over_env_time": policy_s / env_s if env_s > 0 else None,
+        "policy_s": policy_s,
+        "env_s": env_s,
+        "env_setup_s": setup_s,
+        "inference_calls": sum(p["inference_calls"] for p in parts),
+        "workers": workers,
+        "envs_per_worker": envs,
+        "num_inference_steps": num_inference_steps or meta["config"]["num_inference_steps"],
+        "training_step": meta.get("step"),
+        "notes": [n for p in parts for n in p["notes"]],
+    }
+    if out is not None:
+        write_json(out, summary)
+    return summary

@@ -1,0 +1,242 @@
+"""Training loop: deterministic for a seed on CPU, resumable exactly from its checkpoints.
+
+Outputs in ``out_dir``:
+  checkpoint.pt  every ``checkpoint_every`` steps (atomic): model, EMA, optimizer, LR schedule,
+                 RNG states (torch, numpy, python, data and noise generators), step, losses.
+  policy.pt      the final EMA policy (see ``model.load_policy``).
+  train.json     steps, samples/s, wall time, final loss, loss curve, timing shares, config.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import random
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from policy.config import PolicyConfig
+from policy.data import SequenceDataset, obs_keys_for
+from policy.model import DiffusionPolicy, count_parameters, policy_payload, resolve_device
+from tsdpipe import robomimic_io
+from tsdpipe.cli_util import write_json
+
+CHECKPOINT = "checkpoint.pt"
+POLICY = "policy.pt"
+TRAIN_JSON = "train.json"
+
+
+class EMA:
+    """Exponential moving average of a module's parameters (power-law warm-up decay)."""
+
+    def __init__(self, model: torch.nn.Module, cfg: PolicyConfig):
+        self.cfg = cfg
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.decay = 0.0
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module, step: int) -> None:
+        self.decay = self.cfg.ema_decay(step)
+        ema_params = list(self.model.parameters())
+        params = [p.detach() for p in model.parameters()]
+        if self.decay == 0.0:
+            torch._foreach_copy_(ema_params, params)
+        else:
+            torch._foreach_lerp_(ema_params, params, 1.0 - self.decay)
+        for eb, b in zip(self.model.buffers(), model.buffers()):
+            eb.copy_(b)
+
+
+def lr_lambda(cfg: PolicyConfig) -> Callable[[int], float]:
+    """LR multiplier after ``step`` scheduler steps: linear warm-up, then cosine (or constant)."""
+    warm, total = cfg.lr_warmup_steps, max(cfg.train_steps, 1)
+
+    def f(step: int) -> float:
+        if step < warm:
+            return (step + 1) / warm  # first step is already non-zero
+        if cfg.lr_schedule == "constant":
+            return 1.0
+        progress = (step - warm) / max(total - warm, 1)
+        return max(0.0, 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0))))
+
+    return f
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _config_diff(a: dict, b: dict) -> list[str]:
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: bool = False,
+          progress: bool = True, step_callback: Callable[[int, float], None] | None = None,
+          stop_after_s: float | None = None) -> dict:
+    """Train a policy on a demo file; return the train.json summary.
+
+    step_callback : called as ``f(step, loss)`` after every completed optimizer step (after the
+        step's checkpoint, if any) - tests use it to interrupt a run.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out_dir / CHECKPOINT
+    checkpoint = None
+    if resume:
+        if not ckpt_path.is_file():
+            raise FileNotFoundError(f"{ckpt_path}: no checkpoint to resume from")
+        checkpoint = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        diff = _config_diff(checkpoint["config"], cfg.to_dict())
+        if diff:
+            raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
+
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    device = resolve_device(cfg.device)
+    env_args = robomimic_io.read_env_args(data)
+    obs_keys = obs_keys_for(cfg, env_args)
+    dataset = SequenceDataset(data, obs_keys, cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps)
+
+    random.seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    policy = DiffusionPolicy(cfg, dataset.obs_dim, dataset.action_dim)
+    policy.fit_normalizers(dataset.obs, dataset.actions)
+    policy.to(device).train()
+    ema = EMA(policy, cfg)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, betas=tuple(cfg.betas),
+                                  weight_decay=cfg.weight_decay, fused=True)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(cfg))
+    data_gen = torch.Generator().manual_seed(cfg.seed)
+    noise_gen = torch.Generator(device=device).manual_seed(cfg.seed + 1)
+
+    step, losses, wall_before = 0, [], 0.0
+    if checkpoint is not None:
+        policy.load_state_dict(checkpoint["model"])
+        ema.model.load_state_dict(checkpoint["ema"])
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        scheduler.load_state_dict(checkpoint["scheduler"])
+        rng = checkpoint["rng"]
+        torch.set_rng_state(rng["torch"])
+        np.random.set_state(rng["numpy"])
+        random.setstate(rng["python"])
+        data_gen.set_state(rng["data"])
+        if rng.get("noise_device") == str(device):
+            noise_gen.set_state(rng["noise"])
+        else:  # resumed on another device kind: continue, but no longer bit-exact
+            noise_gen.manual_seed(cfg.seed + 1 + checkpoint["step"])
+        if device.type == "cuda" and rng.get("cuda") is not None:
+            torch.cuda.set_rng_state(rng["cuda"], device)
+        step = int(checkpoint["step"])
+        losses = list(checkpoint["losses"])
+        wall_before = float(checkpoint.get("wall_s", 0.0))
+
+    def save_checkpoint() -> None:
+        _atomic_save({
+            "config": cfg.to_dict(),
+            "step": step,
+            "model": policy.state_dict(),
+            "ema": ema.model.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "scheduler": scheduler.state_dict(),
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy": np.random.get_state(),
+                "python": random.getstate(),
+                "data": data_gen.get_state(),
+                "noise": noise_gen.get_state(),
+                "noise_device": str(device),
+                "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
+            },
+            "losses": losses,
+            "wall_s": wall_before + (time.perf_counter() - t_start),
+        }, ckpt_path)
+
+    sync = (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else (lambda: None)
+    t_data = t_net = t_opt = 0.0
+    first_step = step
+    from tqdm import tqdm
+
+    bar = tqdm(total=cfg.train_steps, initial=step, desc="train", unit="step", disable=not progress,
+               mininterval=1.0, dynamic_ncols=True)
+    t_start = time.perf_counter()
+    try:
+        while step < cfg.train_steps:
+            t0 = time.perf_counter()
+            batch = dataset.sample_batch(cfg.batch_size, data_gen, device)
+            sync()
+            t1 = time.perf_counter()
+            loss = policy.compute_loss(batch, noise_gen)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            sync()
+            t2 = time.perf_counter()
+            if cfg.grad_clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.grad_clip_norm)
+            optimizer.step()
+            scheduler.step()
+            step += 1
+            ema.update(policy, step)
+            value = float(loss.detach())
+            t3 = time.perf_counter()
+            t_data += t1 - t0
+            t_net += t2 - t1
+            t_opt += t3 - t2
+            losses.append(value)
+            if step % cfg.log_every == 0 or step == cfg.train_steps:
+                recent = losses[-cfg.log_every:]
+                bar.set_postfix(loss=f"{sum(recent) / len(recent):.4f}", lr=f"{scheduler.get_last_lr()[0]:.2e}")
+            bar.update(1)
+            if cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and step < cfg.train_steps:
+                save_checkpoint()
+            if step_callback is not None:
+                step_callback(step, value)
+            if stop_after_s is not None and time.perf_counter() - t_start >= stop_after_s:
+                break
+    finally:
+        bar.close()
+    loop_s = time.perf_counter() - t_start
+    steps_this_run = step - first_step
+    save_checkpoint()
+    _atomic_save(policy_payload(ema.model, obs_keys, env_args, step), out_dir / POLICY)
+
+    k = cfg.log_every
+    curve = [[min(i + k, len(losses)), float(np.mean(losses[i:i + k]))] for i in range(0, len(losses), k)]
+    timed = t_data + t_net + t_opt
+    summary = {
+        "steps": step,
+        "steps_this_run": steps_this_run,
+        "stopped_early": step < cfg.train_steps,
+        "resumed_from_step": int(checkpoint["step"]) if checkpoint is not None else None,
+        "batch_size": cfg.batch_size,
+        "samples_per_s": (steps_this_run * cfg.batch_size / loop_s) if steps_this_run > 0 and loop_s > 0 else None,
+        "steps_per_s": (steps_this_run / loop_s) if steps_this_run > 0 and loop_s > 0 else None,
+        "wall_s": wall_before + loop_s,
+        "wall_s_this_run": loop_s,
+        "time_share": {
+            "data": t_data / timed if timed else None,
+            "forward_backward": t_net / timed if timed else None,
+            "optimizer_ema": t_opt / timed if timed else None,
+            "outside_forward_backward": (t_data + t_opt) / timed if timed else None,
+        },
+        "final_loss": curve[-1][1] if curve else None,
+        "loss_curve": curve,
+        "loss_curve_every": k,
+        "ema_decay_final": ema.decay,
+        "device": str(device),
+        "torch_threads": torch.get_num_threads(),
+        "parameters": count_parameters(policy.unet),
+        "dataset": dataset.summary(),
+        "config": cfg.to_dict(),
+    }
+    write_json(out_dir / TRAIN_JSON, summary)
+    return summary

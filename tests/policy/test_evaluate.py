@@ -1,0 +1,30 @@
+import json
+
+from policy.evaluate import episode_env_seed, evaluate
+from policy.fixtures import tiny_config
+from policy.train import train
+
+
+def test_evaluate_real_robosuite_rollouts(demo_file, tmp_path):
+    train(tiny_config(train_steps=2, checkpoint_every=0), demo_file, tmp_path / "run", progress=False)
+    out = tmp_path / "eval.json"
+    summary = evaluate(tmp_path / "run" / "policy.pt", demo_file, episodes=3, seed=1, out=out,
+                       workers=1, envs_per_worker=2, max_steps=10)
+    written = json.loads(out.read_text())
+    assert written["episodes"] == 3 == len(written["per_episode"])
+    for i, ep in enumerate(written["per_episode"]):
+        assert ep["episode"] == i and ep["env_seed"] == episode_env_seed(i, 1) == 10_000 + i + 1000
+        assert 1 <= ep["steps"] <= 10 and isinstance(ep["success"], bool)
+    assert written["success_rate"] == written["successes"] / 3
+    for key in ("wall_s", "env_steps_per_s", "policy_time_share"):
+        assert written[key] is not None
+    # lockstep batching: 2 envs, then 1, each needing ceil(10 / 8) = 2 chunks
+    assert summary["inference_calls"] == 4
+
+
+def test_evaluate_with_worker_processes(demo_file, tmp_path):
+    train(tiny_config(train_steps=1, checkpoint_every=0), demo_file, tmp_path / "run", progress=False)
+    summary = evaluate(tmp_path / "run" / "policy.pt", demo_file, episodes=2, seed=0,
+                       out=tmp_path / "e.json", workers=2, max_steps=3)
+    assert [e["episode"] for e in summary["per_episode"]] == [0, 1]
+    assert summary["workers"] == 2 and all(e["steps"] == 3 for e in summary["per_episode"])

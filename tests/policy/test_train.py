@@ -1,0 +1,114 @@
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from policy.fixtures import tiny_config
+from policy.train import train
+
+
+class Interrupt(Exception):
+    pass
+
+
+def _weights(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+
+
+def test_training_is_deterministic(demo_file, tmp_path):
+    cfg = tiny_config(train_steps=8, checkpoint_every=0)
+    a = train(cfg, demo_file, tmp_path / "a", progress=False)
+    b = train(cfg, demo_file, tmp_path / "b", progress=False)
+    assert a["loss_curve"] == b["loss_curve"]
+    wa, wb = _weights(tmp_path / "a" / "policy.pt"), _weights(tmp_path / "b" / "policy.pt")
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    c = train(cfg.replace(seed=1), demo_file, tmp_path / "c", progress=False)
+    assert c["loss_curve"] != a["loss_curve"]
+    summary = json.loads((tmp_path / "a" / "train.json").read_text())
+    for key in ("steps", "samples_per_s", "wall_s", "final_loss", "loss_curve", "config", "time_share"):
+        assert key in summary
+    assert summary["steps"] == 8 and summary["config"]["down_dims"] == [16, 32]
+
+
+def test_kill_and_resume_equals_uninterrupted(demo_file, tmp_path):
+    cfg = tiny_config(train_steps=12, checkpoint_every=4)
+    full = train(cfg, demo_file, tmp_path / "full", progress=False)
+
+    def stop_after_6(step, loss):  # dies between checkpoints: steps 5-6 are redone on resume
+        if step == 6:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        train(cfg, demo_file, tmp_path / "cut", progress=False, step_callback=stop_after_6)
+    assert not (tmp_path / "cut" / "policy.pt").exists()
+    resumed = train(cfg, demo_file, tmp_path / "cut", resume=True, progress=False)
+    assert resumed["resumed_from_step"] == 4
+    assert resumed["loss_curve"] == full["loss_curve"]
+    wf, wr = _weights(tmp_path / "full" / "policy.pt"), _weights(tmp_path / "cut" / "policy.pt")
+    assert all(torch.equal(wf[k], wr[k]) for k in wf)
+    cf = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=False)
+    cr = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)
+    assert all(torch.equal(cf["model"][k], cr["model"][k]) for k in cf["model"])
+
+
+def test_resume_with_other_config_is_refused(demo_file, tmp_path):
+    cfg = tiny_config(train_steps=4, checkpoint_every=2)
+    train(cfg, demo_file, tmp_path / "r", progress=False)
+    with pytest.raises(ValueError, match="lr"):
+        train(cfg.replace(lr=1e-2), demo_file, tmp_path / "r", resume=True, progress=False)
+
+
+def _cli(*args, cwd):
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    return subprocess.run([sys.executable, "-m", "policy", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=120)
+
+
+def test_cli_train_sigkill_resume_and_bad_input(demo_file, tmp_path):
+    """A real ``python -m policy train`` killed with SIGKILL resumes to the same result."""
+    sets = ["--set", "down_dims=16,32", "--set", "diffusion_step_embed_dim=16", "--set", "batch_size=16",
+            "--set", "lr_warmup_steps=3", "--set", "num_threads=1", "--set", "device=cpu",
+            "--set", "log_every=1"]
+    ref = _cli("train", "--data", str(demo_file), "--out", str(tmp_path / "ref"), "--no-progress",
+               "--set", "train_steps=10", "--set", "checkpoint_every=5", *sets, cwd=tmp_path)
+    assert ref.returncode == 0, ref.stderr[-2000:]
+    # Interrupt: a run that stops hard at step 7 (SIGKILL from its own step callback).
+    script = (
+        "import os, signal, sys, torch\n"
+        "from policy.config import load_config, parse_set\n"
+        "from policy.train import train\n"
+        "cfg = load_config(None, parse_set(sys.argv[3:]))\n"
+        "def kill(step, loss):\n"
+        "    if step == 7: os.kill(os.getpid(), signal.SIGKILL)\n"
+        "train(cfg, sys.argv[1], sys.argv[2], progress=False, step_callback=kill)\n")
+    kv = [s for s in sets if s != "--set"] + ["train_steps=10", "checkpoint_every=5"]
+    killed = subprocess.run([sys.executable, "-c", script, str(demo_file), str(tmp_path / "cut"), *kv],
+                            capture_output=True, text=True, timeout=120)
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    res = _cli("train", "--data", str(demo_file), "--out", str(tmp_path / "cut"), "--no-progress", "--resume",
+               "--set", "train_steps=10", "--set", "checkpoint_every=5", *sets, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    a = json.loads((tmp_path / "ref" / "train.json").read_text())
+    b = json.loads((tmp_path / "cut" / "train.json").read_text())
+    assert a["loss_curve"] == b["loss_curve"] and b["resumed_from_step"] == 5
+    wa, wb = _weights(tmp_path / "ref" / "policy.pt"), _weights(tmp_path / "cut" / "policy.pt")
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+    # Bad input: one line on stderr, exit code 2, no traceback.
+    for args, needle in (
+        (["train", "--data", str(tmp_path / "missing.hdf5"), "--out", str(tmp_path / "x")], "missing.hdf5"),
+        (["train", "--data", str(demo_file), "--out", str(tmp_path / "x"), "--set", "no_such_field=1"],
+         "no_such_field"),
+        (["train", "--data", str(demo_file), "--out", str(tmp_path / "x"), "--set", "obs_keys=object,nope_key"],
+         "nope_key"),
+        (["evaluate", "--policy", str(tmp_path / "none.pt"), "--data", str(demo_file), "--episodes", "1",
+          "--out", str(tmp_path / "e.json")], "none.pt"),
+    ):
+        proc = _cli(*args, cwd=tmp_path)
+        assert proc.returncode == 2, (args, proc.stderr[-2000:])
+        lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
+        assert len(lines) == 1 and needle in lines[0], proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr

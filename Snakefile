@@ -12,6 +12,7 @@ include: "rules/common.smk"
 include: "rules/demos.smk"
 include: "rules/tsd.smk"
 include: "rules/datasets.smk"
+include: "rules/policy.smk"
 
 
 rule all:
@@ -20,4 +21,5 @@ rule all:
         demo_targets(),
         tsd_targets(),
         dataset_targets(),
+        policy_targets(),
     default_target: True

@@ -6,3 +6,11 @@ demos:
   source: scripted        # offline; `robomimic` downloads the Robomimic PH low-dim files
   n_demos: 100
   seed: 0
+
+# TSD, datasets and policy sections take their defaults from the schema; see
+# schemas/config.schema.yaml. Training is the pipeline's main cost on a CPU:
+# 2000 steps of the default CPU policy take about 5 minutes on one core.
+policy:
+  seeds: [0]
+  params: {train_steps: 2000}
+  episodes: 50

@@ -10,3 +10,9 @@ demos:
 
 datasets:
   names: [A3, B2, B1]
+
+policy:
+  seeds: [0]
+  params: {train_steps: 40, batch_size: 32, checkpoint_every: 20, down_dims: [16, 32], log_every: 10}
+  episodes: 2
+  eval_workers: 1

@@ -2,7 +2,9 @@
 # the cache key of every cached rule.
 
 import hashlib
+import json
 import os
+import shlex
 from pathlib import Path
 
 from snakemake.exceptions import WorkflowError
@@ -73,8 +75,12 @@ FULL_DATASETS = ("A3", "B3")
 def tsd_options():
     """Command-line options of `python -m tsd detect` from the config's tsd section."""
     options = ["--orientation"] if config["tsd"]["orientation"] else []
-    options += [f"--set {key}={value}" for key, value in sorted(config["tsd"]["params"].items())]
-    return " ".join(options)
+    return " ".join(options + set_options(config["tsd"]["params"]))
+
+
+def set_options(values):
+    """`--set key=value` options (values as JSON, which the CLIs read as YAML), shell-quoted."""
+    return [f"--set {shlex.quote(f'{key}={json.dumps(value)}')}" for key, value in sorted(values.items())]
 
 
 def dataset_options():
@@ -106,6 +112,21 @@ def dataset_targets():
         result("tables", "frames.csv"),
         result("tables", "frames.md"),
     ]
+
+
+POLICY = config["policy"]
+SEEDS = POLICY["seeds"]
+
+
+def policy_options():
+    """`--set key=value` options of `python -m policy train` from the policy section."""
+    return " ".join(set_options(POLICY["params"]))
+
+
+def policy_targets():
+    return expand(
+        result("{task}", "eval", "{name}", "seed{seed}.json"), task=TASKS, name=DATASET_NAMES, seed=SEEDS
+    ) + [result("tables", "success.csv")]
 
 
 def demo_targets():

@@ -132,3 +132,30 @@ properties:
         type: integer
         minimum: 0
         default: 0
+  policy:
+    description: Diffusion Policy training and robosuite evaluation (stages 4-5).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      seeds:
+        description: Training seeds per (task, dataset); each is also the evaluation seed.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+        default: [0]
+      params:
+        description: "PolicyConfig fields to override (src/policy/config.py), e.g. {train_steps: 1500} or {preset: paper}."
+        type: object
+        default: {}
+      episodes:
+        description: Evaluation episodes per (task, dataset, seed).
+        type: integer
+        minimum: 1
+        default: 50
+      eval_workers:
+        description: Worker processes of one evaluation (episodes are split over them; part of the result's identity).
+        type: integer
+        minimum: 1
+        default: 2

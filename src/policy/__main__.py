@@ -24,6 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="YAML file of PolicyConfig fields (preset: paper|cpu allowed)")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one field")
     t.add_argument("--resume", action="store_true", help="continue exactly from OUT/checkpoint.pt")
+    t.add_argument("--auto-resume", action="store_true",
+                   help="resume if OUT/checkpoint.pt has this config and data, else start afresh (pipeline)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     e = sub.add_parser("evaluate", help="roll out a trained policy in robosuite")
@@ -40,9 +42,21 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads per worker")
     e.add_argument("--video-episodes", type=int, default=0, help="record GIFs of the first N episodes")
     e.add_argument("--video-dir", default=None)
+    e.add_argument("--tag", action="append", default=[], metavar="KEY=VALUE",
+                   help="label copied into the output JSON (e.g. dataset=B2)")
     return parser
 
 
+
+
+def _tags(items: Sequence[str]) -> dict:
+    tags = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--tag expects KEY=VALUE, got {item!r}")
+        tags[key] = value
+    return tags
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -52,7 +66,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         from policy.train import train
 
         cfg = load_config(args.config, parse_set(args.set))
-        summary = train(cfg, args.data, args.out, resume=args.resume, progress=not args.no_progress)
+        resume = args.resume
+        if args.auto_resume and not resume:
+            from policy.train import resumable
+
+            resume, why = resumable(args.out, cfg, args.data)
+            print(f"train: {why}{'' if resume else '; starting afresh'}", file=sys.stderr)
+        summary = train(cfg, args.data, args.out, resume=resume, progress=not args.no_progress)
         print(json.dumps({k: summary[k] for k in ("steps", "final_loss", "samples_per_s", "wall_s")}))
         return 0
     from policy.evaluate import evaluate
@@ -60,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = evaluate(args.policy, args.data, args.episodes, args.seed, out=args.out, workers=args.workers,
                        envs_per_worker=args.envs_per_worker, max_steps=args.max_steps, device=args.device,
                        num_inference_steps=args.inference_steps, video_episodes=args.video_episodes,
-                       video_dir=args.video_dir, threads=args.threads)
+                       video_dir=args.video_dir, threads=args.threads, tags=_tags(args.tag))
     print(json.dumps({k: summary[k] for k in ("episodes", "successes", "success_rate", "wall_s")}))
     return 0
 

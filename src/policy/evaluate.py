@@ -159,8 +159,11 @@ def run_episodes(job: dict) -> dict:
 def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int = 0, *,
              out: str | Path | None = None, workers: int = 1, envs_per_worker: int | None = None,
              max_steps: int | None = None, device: str = "auto", num_inference_steps: int | None = None,
-             video_episodes: int = 0, video_dir: str | Path | None = None, threads: int = 1) -> dict:
+             video_episodes: int = 0, video_dir: str | Path | None = None, threads: int = 1,
+             tags: dict | None = None) -> dict:
     """Roll out ``episodes`` episodes; return (and write to ``out``) the evaluation summary.
+
+    ``tags`` (e.g. ``{"dataset": "B2"}``) are copied into the summary for the tables.
 
     threads : torch CPU threads per worker. 1 by default: the batched network is small, and on
         cores shared with the simulators more threads made inference ~3x slower (measured).
@@ -225,6 +228,7 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
         "num_inference_steps": num_inference_steps or meta["config"]["num_inference_steps"],
         "training_step": meta.get("step"),
         "notes": [n for p in parts for n in p["notes"]],
+        "tags": dict(tags or {}),
     }
     if out is not None:
         write_json(out, summary)

@@ -25,6 +25,7 @@ from policy.data import SequenceDataset, obs_keys_for
 from policy.model import DiffusionPolicy, count_parameters, policy_payload, resolve_device
 from tsdpipe import robomimic_io
 from tsdpipe.cli_util import write_json
+from tsdpipe.download import sha256_of
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"
@@ -79,6 +80,20 @@ def _config_diff(a: dict, b: dict) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
+def resumable(out_dir: str | Path, cfg: PolicyConfig, data: str | Path) -> tuple[bool, str]:
+    """Whether ``out_dir`` holds a checkpoint of this very config and data file, and why not."""
+    ckpt_path = Path(out_dir) / CHECKPOINT
+    if not ckpt_path.is_file():
+        return False, "no checkpoint"
+    checkpoint = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    diff = _config_diff(checkpoint["config"], cfg.to_dict())
+    if diff:
+        return False, f"checkpoint config differs in {', '.join(diff)}"
+    if checkpoint.get("data_sha256") != sha256_of(data):
+        return False, f"checkpoint was trained on other data than {data}"
+    return True, f"resuming from step {checkpoint['step']}"
+
+
 def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: bool = False,
           progress: bool = True, step_callback: Callable[[int, float], None] | None = None,
           stop_after_s: float | None = None) -> dict:
@@ -98,6 +113,8 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         diff = _config_diff(checkpoint["config"], cfg.to_dict())
         if diff:
             raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
+        if checkpoint.get("data_sha256") != sha256_of(data):
+            raise ValueError(f"--resume: {ckpt_path} was trained on other data than {data}")
 
     if cfg.num_threads > 0:
         torch.set_num_threads(cfg.num_threads)
@@ -140,9 +157,12 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         losses = list(checkpoint["losses"])
         wall_before = float(checkpoint.get("wall_s", 0.0))
 
+    data_sha256 = sha256_of(data)
+
     def save_checkpoint() -> None:
         _atomic_save({
             "config": cfg.to_dict(),
+            "data_sha256": data_sha256,
             "step": step,
             "model": policy.state_dict(),
             "ema": ema.model.state_dict(),

@@ -61,6 +61,23 @@ def test_resume_with_other_config_is_refused(demo_file, tmp_path):
         train(cfg.replace(lr=1e-2), demo_file, tmp_path / "r", resume=True, progress=False)
 
 
+def test_resumable_needs_the_same_config_and_data(demo_file, tmp_path):
+    from policy.fixtures import write_random_demo_file
+    from policy.train import resumable
+
+    cfg = tiny_config(train_steps=4, checkpoint_every=2)
+    assert resumable(tmp_path / "r", cfg, demo_file) == (False, "no checkpoint")
+    train(cfg, demo_file, tmp_path / "r", progress=False)
+    assert resumable(tmp_path / "r", cfg, demo_file)[0]
+    ok, why = resumable(tmp_path / "r", cfg.replace(lr=1e-2), demo_file)
+    assert not ok and "lr" in why
+    other = write_random_demo_file(tmp_path / "other.hdf5", lengths=(20, 12), seed=5)
+    ok, why = resumable(tmp_path / "r", cfg, other)
+    assert not ok and "other data" in why
+    with pytest.raises(ValueError, match="other data"):
+        train(cfg, other, tmp_path / "r", resume=True, progress=False)
+
+
 def _cli(*args, cwd):
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     return subprocess.run([sys.executable, "-m", "policy", *args], capture_output=True, text=True,

@@ -8,10 +8,15 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
+import pandas as pd
 import pytest
+from PIL import Image
 
 from conftest import REPO, run_snakemake
+from tsdpipe import robomimic_io
+from tsdpipe.validate import validate_demo_file
 
 
 def computed(log: str) -> set[str]:
@@ -21,6 +26,32 @@ def computed(log: str) -> set[str]:
 
 def restored(log: str) -> set[str]:
     return {line.split()[3] for line in log.splitlines() if line.startswith("Symlinking output file ")}
+
+
+def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
+    """Every output of the smoke run exists and is well-formed, not merely present."""
+    res = work / "results" / "smoke"
+    frames = pd.read_csv(res / "tables" / "frames.csv")
+    assert list(frames.columns[:5]) == ["task", "dataset", "demos", "segments", "frames"]
+    assert sorted(frames["dataset"]) == sorted(names)
+    for row in frames.itertuples():
+        data = res / row.task / "datasets" / f"{row.dataset}.hdf5"
+        validate_demo_file(data, task=row.task)
+        assert robomimic_io.total_samples(data) == row.frames
+        assert len(robomimic_io.list_demos(data)) == row.segments
+    md = (res / "tables" / "frames.md").read_text()
+    assert all(name in md for name in names)
+    success = pd.read_csv(res / "tables" / "success.csv")
+    assert list(success.columns) == ["task", "dataset", "seed", "episodes", "successes", "success_rate"]
+    assert sorted(success["dataset"]) == sorted(names)
+    assert (success["success_rate"] == success["successes"] / success["episodes"]).all()
+    for figure in sorted((work / "figures" / "smoke").rglob("*")):
+        if figure.suffix == ".png":
+            with Image.open(figure) as image:
+                image.verify()
+        elif figure.suffix == ".pdf":
+            assert figure.read_bytes()[:5] == b"%PDF-"
+    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 3
 
 
 @pytest.mark.slow
@@ -37,10 +68,14 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
     res = "results/smoke/lift"
     demos, stats, replay = f"{res}/demos.hdf5", f"{res}/demos.json", f"{res}/replay.json"
     saliency = {f"{res}/saliency.h5", f"{res}/saliency.json"}
-    datasets = {f"{res}/datasets/{n}.{e}" for n in ("A3", "B2", "B1") for e in ("hdf5", "json")}
+    names = ("A3", "B2", "B1")
+    datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "json")}
+    policies = {f"{res}/policies/{n}/seed0/{f}" for n in names for f in ("policy.pt", "train.json")}
+    evals = {f"{res}/eval/{n}/seed0.json" for n in names}
 
     first = run()
-    assert computed(first) == {demos, stats, replay} | saliency | datasets
+    assert computed(first) == {demos, stats, replay} | saliency | datasets | policies | evals
+    check_smoke_outputs(work, names)
     generation = json.loads((work / stats).read_text())
 
     shutil.rmtree(work / "results")
@@ -50,9 +85,10 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
     # the restored figures are the first run's, wall time included: nothing was regenerated
     assert json.loads((work / stats).read_text()) == generation
 
-    # a parameter of the datasets stage: only datasets are rebuilt (demos and TSD come from the cache)
+    # a parameter of the datasets stage: datasets and what depends on them are rebuilt,
+    # demos and TSD come from the cache
     third = run("--config", "datasets={margin: 3}")
-    assert computed(third) == datasets
+    assert computed(third) == datasets | policies | evals
     # a parameter of the replay check alone: only the replay check
     fourth = run("--config", "demos={replay_demos: 1}")
     assert computed(fourth) == {replay}

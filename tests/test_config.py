@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from conftest import REPO
+from pipeline_helpers import REPO
 from tsdpipe.config import config_errors, load_schema
 
 SCHEMA = load_schema(REPO / "schemas" / "config.schema.yaml")

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from conftest import REPO, run_snakemake
+from pipeline_helpers import REPO, run_snakemake
 from tsdpipe import robomimic_io
 from tsdpipe.validate import validate_demo_file
 

@@ -50,13 +50,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _tags(items: Sequence[str]) -> dict:
-    tags = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--tag expects KEY=VALUE, got {item!r}")
-        tags[key] = value
-    return tags
+    from tsdpipe.cli_util import parse_key_values
+
+    return parse_key_values(items, "--tag")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

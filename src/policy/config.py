@@ -276,13 +276,9 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
 
 def parse_set(items: Sequence[str]) -> dict[str, str]:
     """``["lr=3e-4", "down_dims=64,128,256"]`` -> dict; ValueError for an item without '='."""
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        key, value = item.split("=", 1)
-        out[key.strip()] = value.strip()
-    return out
+    from tsdpipe.cli_util import parse_key_values
+
+    return parse_key_values(items)
 
 
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PolicyConfig:

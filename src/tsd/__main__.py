@@ -23,13 +23,9 @@ from tsd.config import TSDConfig
 
 def parse_overrides(items: Sequence[str]) -> dict:
     """``key=value`` strings (YAML values) to a dict; a malformed item is named."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
+    from tsdpipe.cli_util import parse_key_values
+
+    return {key: yaml.safe_load(value) for key, value in parse_key_values(items).items()}
 
 
 def make_config(path: Path | None, overrides: dict) -> TSDConfig:
@@ -153,9 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    args.run(args)
-    return 0
+    from tsdpipe.cli_util import dispatch
+
+    return dispatch(build_parser(), argv)
 
 
 if __name__ == "__main__":

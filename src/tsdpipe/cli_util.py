@@ -23,6 +23,24 @@ def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[s
         return 2
 
 
+def parse_key_values(items: Sequence[str], option: str = "--set") -> dict[str, str]:
+    """``["lr=3e-4", "seed=1"]`` -> ``{"lr": "3e-4", "seed": "1"}``; a malformed item is named."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"{option} expects key=value, got {item!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def dispatch(parser, argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` with a parser whose verbs set ``run``, and run the chosen verb."""
+    args = parser.parse_args(argv)
+    args.run(args)
+    return 0
+
+
 def write_json(path: str | Path, payload: dict) -> None:
     """Write JSON atomically (temporary file, then rename)."""
     path = Path(path)

@@ -425,9 +425,9 @@ def main(argv=None) -> int:
     p.add_argument("--csv", required=True)
     p.add_argument("--md", required=True)
     p.set_defaults(run=_cmd_table)
-    args = parser.parse_args(argv)
-    args.run(args)
-    return 0
+    from tsdpipe.cli_util import dispatch
+
+    return dispatch(parser, argv)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Sequence
 
 from tsdpipe import robomimic_io, sim
-from tsdpipe.cli_util import run_cli, write_json
+from tsdpipe.cli_util import dispatch, run_cli, write_json
 
 
 def _cmd_scripted(args: argparse.Namespace) -> None:
@@ -113,9 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    args.run(args)
-    return 0
+    return dispatch(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -51,9 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("evals", nargs="+")
     p.add_argument("--csv", required=True)
     p.set_defaults(run=_cmd_success)
-    args = parser.parse_args(argv)
-    args.run(args)
-    return 0
+    from tsdpipe.cli_util import dispatch
+
+    return dispatch(parser, argv)
 
 
 if __name__ == "__main__":

@@ -149,12 +149,13 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
     * the START is closed: a minimum must be preceded by higher entropy.
       Low entropy at the start (every demo leaving a shared home pose, or
       the end of the leading rest) is not a convergence;
-    * the END is closed when the span stops before the last frame (a
-      trailing rest follows: settling into a shared final pose is not
-      precise either, so the curve must climb again before it) and open
-      when it reaches the last frame: a recording may stop during its
-      precise phase (a placement), so the curve counts as climbing after
-      the last frame and a minimum there needs prominence on its left only.
+    * the END is open: a recording may stop during its precise phase (a
+      placement, an insertion), whether or not a short trailing rest follows,
+      so the curve counts as climbing after the eligible span and a minimum
+      there needs prominence on its left only. The trailing rest itself is
+      not eligible. (A closed end lost Square's insertion -- the deepest dip
+      of its curve -- on 100 scripted demos: the span stops at the trailing
+      rest, so the dip had no climb on its right.)
 
     Each valley spans the frames around its minimum where the curve stays
     below ``min + edge_fraction * prominence`` (full width at half prominence
@@ -188,9 +189,8 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
     span = curve[first:stop]
     top = float(np.max(span[np.isfinite(span)]))
     neg = -np.where(np.isfinite(span), span, top)  # a NaN inside the span counts as high entropy
-    open_end = stop == n
-    if open_end:  # after the last frame the curve "climbs" above everything
-        neg = np.concatenate([neg, [-(top + 10.0 * need + 1.0)]])
+    # After the span the curve "climbs" above everything (open end).
+    neg = np.concatenate([neg, [-(top + 10.0 * need + 1.0)]])
     peaks, props = find_peaks(neg, prominence=(None, None))
     inside = peaks < len(span)
     peaks = peaks[inside]

@@ -58,7 +58,7 @@ def test_valley_rule_adapts_to_the_curve():
                               edge_fraction=0.5, min_frames=4)[0]) == 0
 
 
-def test_start_is_closed_end_is_open_unless_trailing_rest():
+def test_start_is_closed_end_is_open():
     t = np.arange(100)
     start_low = -12.0 + 4.0 * (1 - np.exp(-t / 10.0))      # low at frame 0 only: shared home pose
     assert len(detect_valleys(start_low, min_prominence_nats=1.5, relative_prominence=0.3,
@@ -67,9 +67,12 @@ def test_start_is_closed_end_is_open_unless_trailing_rest():
     bounds, _, _ = detect_valleys(end_low, min_prominence_nats=1.5, relative_prominence=0.3,
                                   edge_fraction=0.5, min_frames=4)
     assert len(bounds) == 1 and bounds[0, 1] == 100
-    eligible = np.r_[np.ones(90, bool), np.zeros(10, bool)]  # ... unless a trailing rest follows
-    assert len(detect_valleys(end_low, min_prominence_nats=1.5, relative_prominence=0.3,
-                              edge_fraction=0.5, min_frames=4, eligible=eligible)[0]) == 0
+    # ... also when a trailing rest follows: the approach into it (a final insertion) is
+    # precise, the rest itself is not eligible
+    eligible = np.r_[np.ones(95, bool), np.zeros(5, bool)]
+    bounds, _, _ = detect_valleys(end_low, min_prominence_nats=1.5, relative_prominence=0.3,
+                                  edge_fraction=0.5, min_frames=4, eligible=eligible)
+    assert len(bounds) == 1 and 80 < bounds[0, 0] and bounds[0, 1] == 95
 
 
 def test_fast_flanks_are_trimmed_but_fast_interior_stays():

@@ -13,6 +13,7 @@ include: "rules/demos.smk"
 include: "rules/tsd.smk"
 include: "rules/datasets.smk"
 include: "rules/policy.smk"
+include: "rules/report.smk"
 
 
 rule all:
@@ -22,4 +23,5 @@ rule all:
         tsd_targets(),
         dataset_targets(),
         policy_targets(),
+        report_targets(),
     default_target: True

@@ -102,8 +102,8 @@ def dataset_inputs(wildcards):
 
 
 def tsd_targets():
-    return expand(result("{task}", "saliency.h5"), task=TASKS) + expand(
-        figure("{task}", "tsd_{name}.{ext}"), task=TASKS, name=TSD_FIGURES, ext=("png", "pdf")
+    return expand(result("{task}", "{name}"), task=TASKS, name=("saliency.h5", "convergence.json")) + expand(
+        figure("{task}", "tsd_{name}.{ext}"), task=TASKS, name=(*TSD_FIGURES, "convergence"), ext=("png", "pdf")
     )
 
 
@@ -127,6 +127,19 @@ def policy_targets():
     return expand(
         result("{task}", "eval", "{name}", "seed{seed}.json"), task=TASKS, name=DATASET_NAMES, seed=SEEDS
     ) + [result("tables", "success.csv")]
+
+
+def report_targets():
+    return [result("summary.md"), result("manifest.json")] + expand(
+        figure("{name}.{ext}"), name=("success_vs_frames", "ablations"), ext=("png", "pdf")
+    )
+
+
+def manifest_inputs():
+    """Every artifact the manifest vouches for: all targets but the manifest itself."""
+    return demo_targets() + tsd_targets() + dataset_targets() + policy_targets() + [
+        result("summary.md")
+    ] + expand(figure("{name}.{ext}"), name=("success_vs_frames", "ablations"), ext=("png", "pdf"))
 
 
 def demo_targets():

@@ -39,7 +39,7 @@ rule frames_table:
     input:
         expand(result("{task}", "datasets", "{name}.json"), task=TASKS, name=DATASET_NAMES),
     output:
-        csv=result("tables", "frames.csv"),
+        csv=report(result("tables", "frames.csv"), caption="../report/frames.rst", category="Tables"),
         md=result("tables", "frames.md"),
     log:
         log_path("frames_table.log"),

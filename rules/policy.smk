@@ -67,7 +67,7 @@ rule success_table:
     input:
         expand(result("{task}", "eval", "{name}", "seed{seed}.json"), task=TASKS, name=DATASET_NAMES, seed=SEEDS),
     output:
-        result("tables", "success.csv"),
+        report(result("tables", "success.csv"), caption="../report/success.rst", category="Tables"),
     log:
         log_path("success_table.log"),
     conda:

@@ -34,7 +34,12 @@ rule tsd_figures:
         saliency=result("{task}", "saliency.h5"),
         demos=result("{task}", "demos.hdf5"),
     output:
-        multiext(figure("{task}", "tsd_"), *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")]),
+        report(
+            multiext(figure("{task}", "tsd_"), *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")]),
+            caption="../report/saliency.rst",
+            category="Saliency",
+            subcategory="{task}",
+        ),
     params:
         prefix=lambda wildcards, output: output[0].removesuffix(f"{TSD_FIGURES[0]}.png"),
     log:
@@ -45,3 +50,30 @@ rule tsd_figures:
     shell:
         "python -m tsd plot {input.saliency} --demos {input.demos} --prefix {params.prefix}"
         " --title {wildcards.task} 2> {log}"
+
+
+rule tsd_convergence:
+    """ΔM (agile consensus) and ΔH (entropy curve) as demos are added one at a time."""
+    input:
+        result("{task}", "demos.hdf5"),
+    output:
+        curves=result("{task}", "convergence.json"),
+        png=figure("{task}", "tsd_convergence.png"),
+        pdf=figure("{task}", "tsd_convergence.pdf"),
+    params:
+        task="{task}",
+        options=tsd_options(),
+        stem=lambda wildcards, output: output.png.removesuffix(".png"),
+        code=TSD_CODE,
+    log:
+        log_path("{task}", "tsd_convergence.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    cache: True
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "python -m tsd convergence {input} --out {output.curves} --figure {params.stem}"
+        " --title {params.task} {params.options} 2> {log}"

@@ -51,7 +51,15 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
                 image.verify()
         elif figure.suffix == ".pdf":
             assert figure.read_bytes()[:5] == b"%PDF-"
-    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 3
+    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 6
+    summary = (res / "summary.md").read_text()
+    assert "## lift" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
+    manifest = json.loads((res / "manifest.json").read_text())
+    assert manifest["config"]["results_dir"] == "results/smoke"
+    listed = set(manifest["artifacts"])
+    assert "results/smoke/tables/success.csv" in listed and "results/smoke/summary.md" in listed
+    for path, entry in manifest["artifacts"].items():
+        assert len(entry["sha256"]) == 64 and (work / path).stat().st_size == entry["bytes"]
 
 
 @pytest.mark.slow
@@ -67,7 +75,8 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
 
     res = "results/smoke/lift"
     demos, stats, replay = f"{res}/demos.hdf5", f"{res}/demos.json", f"{res}/replay.json"
-    saliency = {f"{res}/saliency.h5", f"{res}/saliency.json"}
+    saliency = {f"{res}/saliency.h5", f"{res}/saliency.json", f"{res}/convergence.json",
+                "figures/smoke/lift/tsd_convergence.png", "figures/smoke/lift/tsd_convergence.pdf"}
     names = ("A3", "B2", "B1")
     datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "json")}
     policies = {f"{res}/policies/{n}/seed0/{f}" for n in names for f in ("policy.pt", "train.json")}

@@ -2,8 +2,9 @@
 
 Verbs
 -----
-detect  masks and curves of every demo -> saliency file (tsd.saliency_file)
-plot    the task's saliency figures (trajectories, entropy valleys, v²κ peaks), PNG and PDF
+detect       masks and curves of every demo -> saliency file (tsd.saliency_file)
+plot         the task's saliency figures (trajectories, entropy valleys, v²κ peaks), PNG and PDF
+convergence  ΔM and ΔH as demos are added one at a time -> JSON and a figure
 """
 
 from __future__ import annotations
@@ -60,22 +61,30 @@ def arm_prefixes(demo_file: Path) -> list[str]:
     return arms
 
 
-def _cmd_detect(args: argparse.Namespace) -> None:
+def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]:
+    """Detect every arm of a demo file: demo names, rate (Hz), {arm: Saliency}, {arm: positions}."""
     from tsd.detect import detect
-    from tsd.saliency_file import write_saliency
     from tsdpipe import robomimic_io
-    from tsdpipe.download import sha256_of
 
     config = make_config(args.config, parse_overrides(args.set))
     names = robomimic_io.list_demos(args.input)
     env_args = robomimic_io.read_env_args(args.input)
     hz = float(env_args.get("env_kwargs", {}).get("control_freq", args.hz))
-    start = time.perf_counter()
-    per_arm = {}
+    per_arm, positions_per_arm = {}, {}
     for arm in arm_prefixes(args.input):
         positions = robomimic_io.read_obs_key(args.input, f"{arm}eef_pos")
         quats = robomimic_io.read_obs_key(args.input, f"{arm}eef_quat") if args.orientation else None
         per_arm[arm.rstrip("_")] = detect(positions, hz=hz, orientations=quats, config=config)
+        positions_per_arm[arm.rstrip("_")] = positions
+    return names, hz, per_arm, positions_per_arm
+
+
+def _cmd_detect(args: argparse.Namespace) -> None:
+    from tsd.saliency_file import write_saliency
+    from tsdpipe.download import sha256_of
+
+    start = time.perf_counter()
+    names, hz, per_arm, _ = detect_file(args)
     seconds = time.perf_counter() - start
     write_saliency(args.out, names, per_arm, source_file=str(args.input),
                    source_sha256=sha256_of(args.input), hz=hz)
@@ -88,6 +97,26 @@ def _cmd_detect(args: argparse.Namespace) -> None:
         args.summary.parent.mkdir(parents=True, exist_ok=True)
         args.summary.write_text(json.dumps(summary, indent=2) + "\n")
     print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+
+
+def _cmd_convergence(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from tsd import plots
+    from tsd.convergence import convergence
+    from tsdpipe.cli_util import write_json
+
+    names, _, per_arm, positions = detect_file(args)
+    result = {"demos": len(names), "max_demos": args.max_demos, "arms": {}}
+    for arm, sal in per_arm.items():
+        curves = convergence(positions[arm], sal, max_demos=args.max_demos)
+        # NaN (undefined at n = 1) is written as null
+        as_list = lambda a: [None if not np.isfinite(v) else float(v) for v in a]  # noqa: E731
+        result["arms"][arm] = {"n": curves.n.tolist(), "delta_m": as_list(curves.delta_m),
+                               "delta_h": as_list(curves.delta_h)}
+    write_json(args.out, result)
+    title = args.title or Path(args.input).parent.name
+    plots.save(plots.plot_convergence(result["arms"], title=title), args.figure)
 
 
 FIGURES = ("trajectories", "entropy", "centripetal")
@@ -124,20 +153,32 @@ def _cmd_plot(args: argparse.Namespace) -> None:
         plots.save(figures[name], f"{args.prefix}{name}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m tsd", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    verbs = parser.add_subparsers(dest="verb", required=True)
-    p = verbs.add_parser("detect", help="masks and curves of a Robomimic demo file")
+def _add_detector_options(p: argparse.ArgumentParser) -> None:
+    """Input and detector options shared by the verbs that run the detector."""
     p.add_argument("input", type=Path, help="Robomimic HDF5 (obs/robot*_eef_pos)")
-    p.add_argument("--out", type=Path, required=True, help="saliency file (HDF5)")
     p.add_argument("--orientation", action="store_true",
                    help="use robot*_eef_quat in the DTW distance (needs orientation_weight_m_per_rad > 0)")
     p.add_argument("--config", type=Path, default=None, help="YAML mapping of TSDConfig fields")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a TSDConfig field")
     p.add_argument("--hz", type=float, default=20.0, help="sampling rate if env_args has no control_freq")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m tsd", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+    p = verbs.add_parser("detect", help="masks and curves of a Robomimic demo file")
+    _add_detector_options(p)
+    p.add_argument("--out", type=Path, required=True, help="saliency file (HDF5)")
     p.add_argument("--summary", type=Path, default=None, help="JSON of label shares and timing")
     p.set_defaults(run=_cmd_detect)
+    p = verbs.add_parser("convergence", help="ΔM and ΔH vs number of demos")
+    _add_detector_options(p)
+    p.add_argument("--out", type=Path, required=True, help="JSON of n, ΔM, ΔH per arm")
+    p.add_argument("--figure", required=True, help="figure path stem: writes <stem>.png and <stem>.pdf")
+    p.add_argument("--max-demos", type=int, default=None, help="evaluate n = 1..MAX only")
+    p.add_argument("--title", default=None)
+    p.set_defaults(run=_cmd_convergence)
     p = verbs.add_parser("plot", help="saliency figures of a task")
     p.add_argument("saliency", type=Path)
     p.add_argument("--demos", type=Path, required=True, help="the demo file the saliency came from")

@@ -124,10 +124,36 @@ def plot_centripetal(rows: list[tuple[str, dict]], hz: float, *, title: str):
     return fig
 
 
+def plot_convergence(arms: dict[str, dict], *, title: str):
+    """ΔM (agile consensus change) and ΔH (entropy-curve change, nats) vs number of demos.
+
+    ``arms`` maps an arm name to ``{"n": [...], "delta_m": [...], "delta_h": [...]}``.
+    """
+    fig, (ax_m, ax_h) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for arm, curves in arms.items():
+        label = arm if len(arms) > 1 else None
+        n = np.asarray(curves["n"], float)
+        ax_m.plot(n, np.asarray(curves["delta_m"], float), marker=".", lw=1.2, label=label)
+        ax_h.plot(n, np.asarray(curves["delta_h"], float), marker=".", lw=1.2, label=label)
+    ax_m.set_ylabel("ΔM = mean |Mₙ − Mₙ₋₁|")
+    ax_h.set_ylabel("ΔH (nats)")
+    ax_m.set_title("agile consensus curve")
+    ax_h.set_title("entropy curve")
+    for ax in (ax_m, ax_h):
+        ax.set_xlabel("number of demos n")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        if len(arms) > 1:
+            ax.legend(frameon=False)
+    fig.suptitle(f"{title}: convergence of TSD as demos are added")
+    fig.tight_layout()
+    return fig
+
+
 def save(fig, stem: str) -> list[str]:
     """Save a figure as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``; return the paths."""
     paths = [f"{stem}.png", f"{stem}.pdf"]
     for path in paths:
-        fig.savefig(path, dpi=150)
+        fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return paths

@@ -1,15 +1,24 @@
-"""Tables from the pipeline's per-job outputs: ``python -m tsdpipe.reports <verb> ...``.
+"""Tables, figures and provenance from the pipeline's outputs: ``python -m tsdpipe.reports <verb>``.
 
 Verbs
 -----
 success   results/tables/success.csv (task, dataset, seed, episodes, successes, success_rate)
           from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``)
+summary   results/summary.md: per task, frames and success of every dataset side by side
+figures   success vs frames per task, and ablation bars (PNG and PDF)
+manifest  results/manifest.json: sha256 of every artifact, the config, the code version
+
+Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
+with a 95% Wilson score interval on those pooled episodes (episodes are Bernoulli trials; the
+interval covers episode-level sampling, and seeds enter only as more episodes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import subprocess
 from pathlib import Path
 from typing import Sequence
 
@@ -37,6 +46,90 @@ def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
                              key=lambda c: c.map(order) if c.name == "dataset" else c).reset_index(drop=True)
 
 
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion (bounds in [0, 1])."""
+    if trials == 0:
+        return (float("nan"), float("nan"))
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    # exact at the ends (the closed form gives 1 - 1e-16 for all successes)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return (low, high)
+
+
+def pooled_success(success: pd.DataFrame) -> pd.DataFrame:
+    """Per (task, dataset): seeds, episodes, successes, rate and its 95% Wilson interval."""
+    rows = []
+    for (task, dataset), group in success.groupby(["task", "dataset"], sort=False):
+        n, k = int(group["episodes"].sum()), int(group["successes"].sum())
+        lo, hi = wilson_interval(k, n)
+        rows.append({"task": task, "dataset": dataset, "seeds": len(group), "episodes": n, "successes": k,
+                     "success_rate": k / n, "ci_low": lo, "ci_high": hi})
+    return pd.DataFrame(rows)
+
+
+def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame) -> str:
+    """The paper-shaped summary: one table per task, datasets side by side."""
+    pooled = pooled_success(success)
+    lines = ["# Summary", "",
+             "Frames = (observation, action) samples of the dataset. Success = pooled rate over all",
+             "evaluation episodes of all seeds, with its 95% Wilson score interval.", ""]
+    for task in sorted(frames["task"].unique()):
+        f = frames[frames["task"] == task].set_index("dataset")
+        p = pooled[pooled["task"] == task].set_index("dataset")
+        names = [n for n in DATASETS if n in f.index]
+        lines += [f"## {task}", "", "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        lines.append("| frames | " + " | ".join(str(int(f.loc[n, "frames"])) for n in names) + " |")
+        cells = []
+        for n in names:
+            if n in p.index:
+                r = p.loc[n]
+                cells.append(f"{100 * r.success_rate:.1f}% [{100 * r.ci_low:.0f}, {100 * r.ci_high:.0f}]"
+                             f" (n={int(r.episodes)})")
+            else:
+                cells.append("–")
+        lines += ["| success | " + " | ".join(cells) + " |", ""]
+    return "\n".join(lines)
+
+
+def _cmd_summary(args: argparse.Namespace) -> None:
+    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success))
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(text)
+
+
+def _cmd_figures(args: argparse.Namespace) -> None:
+    from tsdpipe import figures
+
+    frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
+    pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
+    figures.save(figures.success_vs_frames(pooled), args.success_vs_frames)
+    figures.save(figures.ablation_bars(pooled), args.ablations)
+
+
+def git_version(repo: Path) -> dict:
+    """Commit of the code that ran, and whether the work tree had changes."""
+    def git(*cmd):
+        out = subprocess.run(["git", "-C", str(repo), *cmd], capture_output=True, text=True)
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"commit": commit, "dirty": bool(status) if status is not None else None}
+
+
+def _cmd_manifest(args: argparse.Namespace) -> None:
+    from tsdpipe.cli_util import write_json
+    from tsdpipe.download import sha256_of
+
+    artifacts = {str(p): {"sha256": sha256_of(p), "bytes": Path(p).stat().st_size} for p in sorted(args.files)}
+    config = json.loads(args.config_json) if args.config_json else None
+    write_json(args.out, {"code": git_version(Path(args.repo)), "config": config, "artifacts": artifacts})
+
+
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
@@ -51,6 +144,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("evals", nargs="+")
     p.add_argument("--csv", required=True)
     p.set_defaults(run=_cmd_success)
+    p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
+    p.add_argument("--frames", required=True)
+    p.add_argument("--success", required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(run=_cmd_summary)
+    p = verbs.add_parser("figures", help="success vs frames, ablation bars")
+    p.add_argument("--frames", required=True)
+    p.add_argument("--success", required=True)
+    p.add_argument("--success-vs-frames", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--ablations", required=True, help="figure stem (writes .png and .pdf)")
+    p.set_defaults(run=_cmd_figures)
+    p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
+    p.add_argument("files", nargs="+")
+    p.add_argument("--config-json", default=None, help="the run's resolved configuration (JSON)")
+    p.add_argument("--repo", default=".", help="repository whose commit made the artifacts")
+    p.add_argument("--out", required=True)
+    p.set_defaults(run=_cmd_manifest)
     from tsdpipe.cli_util import dispatch
 
     return dispatch(parser, argv)

@@ -53,6 +53,19 @@ def test_detect_writes_the_library_result_and_plots(tmp_path):
         assert (tmp_path / "fig" / f"lift_{name}.pdf").read_bytes()[:5] == b"%PDF-"
 
 
+def test_convergence_curves_and_figure(tmp_path):
+    import json
+
+    demo_file = tmp_path / "demos.hdf5"
+    write_planted_file(demo_file, n_demos=8)
+    out = tmp_path / "convergence.json"
+    assert tsd_main(["convergence", str(demo_file), "--out", str(out), "--figure", str(tmp_path / "conv")]) == 0
+    curves = json.loads(out.read_text())["arms"]["robot0"]
+    assert curves["n"] == list(range(1, 9)) and curves["delta_m"][0] is None
+    assert all(v >= 0 for v in curves["delta_m"][1:]) and curves["delta_h"][-1] >= 0
+    assert (tmp_path / "conv.png").stat().st_size > 10_000 and (tmp_path / "conv.pdf").exists()
+
+
 def test_two_arms_are_detected_per_arm_and_combined_with_or(tmp_path):
     demo_file = tmp_path / "transport.hdf5"
     write_planted_file(demo_file, arms=2, n_demos=10)

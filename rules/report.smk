@@ -1,0 +1,59 @@
+# Stage 6: the tables, figures, summary and provenance manifest a user looks at.
+
+
+rule summary:
+    """results/summary.md: per task, frames and success of every dataset side by side."""
+    input:
+        frames=result("tables", "frames.csv"),
+        success=result("tables", "success.csv"),
+    output:
+        report(result("summary.md"), caption="../report/summary.rst", category="Tables"),
+    log:
+        log_path("summary.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports summary --frames {input.frames} --success {input.success}"
+        " --out {output} 2> {log}"
+
+
+rule result_figures:
+    """Success vs frames per task, and the ablation bars."""
+    input:
+        frames=result("tables", "frames.csv"),
+        success=result("tables", "success.csv"),
+    output:
+        report(
+            multiext(figure("success_vs_frames"), ".png", ".pdf"),
+            caption="../report/success_vs_frames.rst",
+            category="Results",
+        ),
+        report(multiext(figure("ablations"), ".png", ".pdf"), caption="../report/ablations.rst", category="Results"),
+    params:
+        success_vs_frames=lambda wildcards, output: output[0].removesuffix(".png"),
+        ablations=lambda wildcards, output: output[2].removesuffix(".png"),
+    log:
+        log_path("result_figures.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports figures --frames {input.frames} --success {input.success}"
+        " --success-vs-frames {params.success_vs_frames} --ablations {params.ablations} 2> {log}"
+
+
+rule manifest:
+    """results/manifest.json: sha256 of every artifact, the configuration, the code version."""
+    input:
+        artifacts=manifest_inputs(),
+    output:
+        result("manifest.json"),
+    params:
+        config=shlex.quote(json.dumps(config, sort_keys=True)),
+        repo=str(REPO),
+    log:
+        log_path("manifest.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports manifest {input.artifacts} --config-json {params.config}"
+        " --repo {params.repo} --out {output} 2> {log}"

@@ -1,0 +1,75 @@
+"""Result figures across datasets (the paper's success-vs-data and ablation views).
+
+Inputs are the pooled success table of :func:`tsdpipe.reports.pooled_success` merged with
+frame counts; every function returns a matplotlib Figure.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from tsd.plots import save  # noqa: E402,F401  (one way to write a figure: PNG + PDF)
+
+# One colour per dataset family: full (3), TSD-condensed (2), random (1), ablations.
+DATASET_STYLE = {
+    "A3": ("#495057", "o"), "B3": ("#212529", "o"),
+    "A2": ("#74b0f4", "s"), "B2": ("#1f6fd1", "s"),
+    "A1": ("#ffa94d", "^"), "B1": ("#e8590c", "^"),
+    "B2_no_agile": ("#9775fa", "D"), "B2_no_precise": ("#e64980", "D"),
+}
+
+
+def _errors(rows: pd.DataFrame) -> np.ndarray:
+    return 100 * np.vstack([rows["success_rate"] - rows["ci_low"], rows["ci_high"] - rows["success_rate"]])
+
+
+def success_vs_frames(pooled: pd.DataFrame):
+    """Success (%, 95% interval) against dataset frames, one panel per task."""
+    tasks = sorted(pooled["task"].unique())
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.8), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        rows = pooled[pooled["task"] == task]
+        for _, row in rows.iterrows():
+            colour, marker = DATASET_STYLE.get(row["dataset"], ("gray", "o"))
+            ax.errorbar(row["frames"], 100 * row["success_rate"], yerr=_errors(rows.loc[[row.name]]),
+                        fmt=marker, color=colour, capsize=3, ms=7, label=row["dataset"])
+            # random baselines share their condensed twin's frame count: label them below it
+            below = row["dataset"].endswith("1")
+            ax.annotate(row["dataset"], (row["frames"], 100 * row["success_rate"]), textcoords="offset points",
+                        xytext=(6, -11 if below else 4), fontsize=8)
+        ax.set_title(task)
+        ax.set_xlabel("frames in the training set")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Success vs dataset size (95% Wilson intervals over evaluation episodes)")
+    fig.tight_layout()
+    return fig
+
+
+def ablation_bars(pooled: pd.DataFrame):
+    """Success (%) of B3, B2 and the B2 ablations per task, with 95% intervals."""
+    order = [n for n in ("B3", "B2", "B2_no_agile", "B2_no_precise") if n in set(pooled["dataset"])]
+    tasks = sorted(pooled["task"].unique())
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.8 * len(tasks) * max(1, len(order)) / 2), 3.8))
+    width = 0.8 / max(1, len(order))
+    for i, name in enumerate(order):
+        rows = pooled[pooled["dataset"] == name].set_index("task").reindex(tasks)
+        x = np.arange(len(tasks)) + (i - (len(order) - 1) / 2) * width
+        colour = DATASET_STYLE.get(name, ("gray", "o"))[0]
+        ax.bar(x, 100 * rows["success_rate"], width, color=colour, label=name,
+               yerr=_errors(rows.fillna(0)), capsize=3)
+    ax.set_xticks(np.arange(len(tasks)), tasks)
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(frameon=False, ncol=len(order), loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    ax.set_title("Ablations: TSD-condensed B2 without agile / without precise segments")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return fig
+

@@ -11,7 +11,7 @@ demos:
 # schemas/config.schema.yaml. Training is the pipeline's main cost on a CPU:
 # 2000 steps of the default CPU policy take about 6 minutes on one core. Measured on
 # 100 scripted demos (B3, 50 episodes): Lift 96% at 2000 steps; Can 16% at 2000 and
-# 86% at 8000 steps; Square 0% at 2000. Raise train_steps for Can and Square when the
+# 86% at 8000 steps; Square 0% at 2000 and 12% at 8000. Raise train_steps for Can and Square when the
 # CPU budget allows (about 4x the training time).
 policy:
   seeds: [0]

@@ -19,8 +19,9 @@ SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
 # Stop before any job on an unknown key or a bad value, with one line per problem; then let
 # Snakemake's validation fill the defaults.
-coerce_strings(config, load_schema(SCHEMA))
-_config_problems = config_errors(config, load_schema(SCHEMA))
+_schema = load_schema(SCHEMA)
+coerce_strings(config, _schema)
+_config_problems = config_errors(config, _schema)
 if _config_problems:
     raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))
 validate(config, str(SCHEMA), set_default=True)

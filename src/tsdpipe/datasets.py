@@ -82,6 +82,12 @@ DATASETS: dict[str, DatasetSpec] = {
 }
 
 
+def sort_by_dataset(table, columns: list[str]):
+    """Sort a DataFrame by ``columns``; the ``dataset`` column in the paper's order (A1 ... ablations)."""
+    order = {name: i for i, name in enumerate(DATASETS)}
+    return table.sort_values(columns, key=lambda c: c.map(order) if c.name == "dataset" else c)
+
+
 def dataset_spec(name: str) -> DatasetSpec:
     try:
         return DATASETS[name]
@@ -386,8 +392,7 @@ def _cmd_table(args) -> None:
 
     rows = [json.loads(Path(p).read_text()) for p in args.rows]
     table = pd.DataFrame(rows)[["task", "dataset", "demos", "segments", "frames", "dropped_segments"]]
-    order = {n: i for i, n in enumerate(DATASETS)}
-    table = table.sort_values(["task", "dataset"], key=lambda c: c.map(order) if c.name == "dataset" else c)
+    table = sort_by_dataset(table, ["task", "dataset"])
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.csv, index=False)
     wide = table.pivot(index="task", columns="dataset", values="frames")

@@ -24,7 +24,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from tsdpipe.datasets import DATASETS
+from tsdpipe.datasets import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "episodes", "successes", "success_rate"]
 
@@ -41,9 +41,7 @@ def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
                      "episodes": int(summary["episodes"]), "successes": int(summary["successes"]),
                      "success_rate": float(summary["success_rate"])})
     table = pd.DataFrame(rows, columns=SUCCESS_COLUMNS)
-    order = {name: i for i, name in enumerate(DATASETS)}
-    return table.sort_values(["task", "dataset", "seed"],
-                             key=lambda c: c.map(order) if c.name == "dataset" else c).reset_index(drop=True)
+    return sort_by_dataset(table, ["task", "dataset", "seed"]).reset_index(drop=True)
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:

@@ -9,7 +9,10 @@ scenes are distinct from the training demos. An episode ends at the task's own s
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
 lockstep; at every chunk boundary the policy is called once for all active environments, then
 each executes its ``n_action_steps`` actions. Finished slots are refilled at the next boundary,
-so all slots stay in phase. Episodes are spread over ``workers`` processes (spawn).
+so all slots stay in phase. Episodes are spread over ``workers`` processes (spawn). Each
+episode draws its diffusion noise from its own generator, seeded like its scene, so an
+episode's outcome does not depend on ``workers`` or on which episodes share its batch (up to
+float rounding of batched kernels).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ def _write_gif(frames: list, path: Path, fps: int = 20) -> None:
 class _Slot:
     def __init__(self, episode: int, seed: int, env, obs: np.ndarray, n_obs: int, record: bool):
         self.episode, self.env_seed, self.env = episode, seed, env
+        self.noise = None  # the episode's own torch.Generator (set by the worker)
         self.history = deque([obs] * n_obs, maxlen=n_obs)
         self.steps, self.success, self.done = 0, False, False
         self.frames: list | None = [] if record else None
@@ -77,7 +81,6 @@ def run_episodes(job: dict) -> dict:
     video_eps = set(job.get("video_episodes", []))
     video_dir = Path(job["video_dir"]) if job.get("video_dir") else None
     n_inference = job.get("num_inference_steps")
-    gen = torch.Generator(device=policy.device).manual_seed(int(job["seed"]) * 1_000_003 + int(job["episodes"][0] if job["episodes"] else 0))
 
     pending = deque(job["episodes"])
     slots: list[_Slot] = []
@@ -107,12 +110,13 @@ def run_episodes(job: dict) -> dict:
                 env = sim.make_env(env_args, seed=seed)
                 raw = env.reset()
             slot = _Slot(ep, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), cfg.n_obs_steps, record)
+            slot.noise = torch.Generator(device=policy.device).manual_seed(seed)
             if slot.frames is not None:
                 slot.frames.append(_render(env, job.get("video_size", 256)))
             slots.append(slot)
         t1 = time.perf_counter()
         obs = torch.from_numpy(np.stack([np.stack(s.history) for s in slots]))
-        actions = policy.predict_action(obs, generator=gen, num_inference_steps=n_inference).cpu().numpy()
+        actions = policy.predict_action(obs, generator=[s.noise for s in slots], num_inference_steps=n_inference).cpu().numpy()
         inference_calls += 1
         t2 = time.perf_counter()
         for slot, chunk in zip(slots, actions):

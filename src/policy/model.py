@@ -211,21 +211,35 @@ class DiffusionPolicy(nn.Module):
         return F.mse_loss(pred, target)
 
     @torch.no_grad()
-    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None,
+    def sample(self, obs: torch.Tensor, generator=None,
                num_inference_steps: int | None = None) -> torch.Tensor:
-        """DDIM-denoise a full (B, H, A) raw action sequence conditioned on ``obs`` (B, T_o, D)."""
+        """DDIM-denoise a full (B, H, A) raw action sequence conditioned on ``obs`` (B, T_o, D).
+
+        generator : one ``torch.Generator`` for the whole batch, or a sequence of B generators,
+            one per row, so that a row's noise does not depend on which other rows share the
+            batch (rollouts batch a varying set of episodes).
+        """
         obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         cond = self._cond(obs)
         sched = self.sample_scheduler
         sched.set_timesteps(num_inference_steps or self.cfg.num_inference_steps, device=self.device)
-        x = torch.randn((obs.shape[0], self.cfg.horizon, self.action_dim), generator=generator, device=self.device)
+        shape = (obs.shape[0], self.cfg.horizon, self.action_dim)
+        x = self._noise(shape, generator)
         for t in sched.timesteps:
             out = self.unet(x, t.to(self.device), cond)
-            x = sched.step(out, t, x, eta=self.cfg.ddim_eta, generator=generator).prev_sample
+            variance_noise = self._noise(shape, generator) if self.cfg.ddim_eta > 0 else None
+            x = sched.step(out, t, x, eta=self.cfg.ddim_eta, variance_noise=variance_noise).prev_sample
         return self.action_normalizer.unnormalize(x)
 
+    def _noise(self, shape: tuple, generator) -> torch.Tensor:
+        if generator is None or isinstance(generator, torch.Generator):
+            return torch.randn(shape, generator=generator, device=self.device)
+        if len(generator) != shape[0]:
+            raise ValueError(f"{len(generator)} generators for a batch of {shape[0]}")
+        return torch.stack([torch.randn(shape[1:], generator=g, device=self.device) for g in generator])
+
     @torch.no_grad()
-    def predict_action(self, obs_window, generator: torch.Generator | None = None,
+    def predict_action(self, obs_window, generator=None,
                        num_inference_steps: int | None = None) -> torch.Tensor:
         """Actions to execute: (B, T_o, D) raw observation window -> (B, n_action_steps, A).
 

@@ -75,3 +75,23 @@ def test_ema_decay_schedule():
     assert decays[0] == 0.0
     assert all(a <= b for a, b in zip(decays, decays[1:]))
     assert decays[-1] == cfg.ema_max_decay
+
+
+@pytest.mark.parametrize("eta", [0.0, 1.0])
+def test_per_row_generators_make_a_row_independent_of_its_batch(eta):
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_config(ddim_eta=eta), obs_dim=5, action_dim=3).eval()
+    policy.fit_normalizers(np.random.default_rng(0).normal(size=(50, 5)),
+                           np.random.default_rng(1).normal(size=(50, 3)))
+    obs = torch.randn(3, 2, 5)
+
+    def gens(*seeds):
+        return [torch.Generator().manual_seed(s) for s in seeds]
+
+    batch = policy.sample(obs, gens(7, 8, 9))
+    alone = policy.sample(obs[1:2], gens(8))
+    torch.testing.assert_close(batch[1:2], alone, rtol=1e-5, atol=1e-5)
+    other = policy.sample(obs[1:2], gens(123))
+    assert not torch.allclose(alone, other)
+    with pytest.raises(ValueError, match="2 generators for a batch of 3"):
+        policy.sample(obs, gens(1, 2))

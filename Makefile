@@ -2,6 +2,7 @@
 #   make all      snakemake -j2 all on config.yaml      (CONFIG=..., JOBS=... to change)
 #   make test     the test suite                         (PYTEST_ARGS=... to pass options)
 #   make smoke    the whole pipeline on configs/smoke.yaml
+#   make slurm-test  the smoke run through profiles/slurm on a local SLURM cluster (root, Debian)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -15,7 +16,7 @@ SNAKEMAKE_ARGS ?=
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export MUJOCO_GL ?= egl
 
-.PHONY: venv all smoke test lint lock clean-results
+.PHONY: venv all smoke test slurm-test lint lock clean-results
 
 venv: $(STAMP)
 
@@ -36,6 +37,10 @@ smoke: venv
 
 test: venv
 	python -m pytest $(PYTEST_ARGS)
+
+# Starts SLURM daemons on 127.0.0.1 (installing them with apt if missing), stops them at the end.
+slurm-test: venv
+	.ci/slurm-smoke
 
 lint: venv
 	snakemake --lint

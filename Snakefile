@@ -16,6 +16,10 @@ include: "rules/policy.smk"
 include: "rules/report.smk"
 
 
+# Cheap summaries run where Snakemake runs, not as cluster jobs (each would wait for a status poll).
+localrules: tsd_figures, frames_table, success_table, summary, result_figures, manifest
+
+
 rule all:
     """Everything the configuration describes."""
     input:

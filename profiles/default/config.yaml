@@ -1,6 +1,8 @@
 # Read by Snakemake automatically when run from the repository root.
 cores: 2
-cache: []            # use the between-workflow cache for every rule marked `cache: True`
+# The between-workflow cache for every rule marked `cache: True`, named: an empty list would mean
+# the same locally, but Snakemake drops an empty --cache from the commands of cluster jobs.
+cache: [demos, replay_check, tsd_detect, tsd_convergence, dataset, expansion_datasets, train_policy, evaluate_policy]
 printshellcmds: true
 rerun-incomplete: true
 show-failed-logs: true

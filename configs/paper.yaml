@@ -8,3 +8,7 @@ demos:
   source: robomimic
   robomimic:
     version: v1.5
+
+datasets:
+  # no expansion datasets: re-recording salient intervals needs the scripted expert
+  names: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]

@@ -9,7 +9,7 @@ demos:
   seed: 0
 
 datasets:
-  names: [A3, B2, B1]
+  names: [A3, B2, B1, A3_expand_salient, A3_expand_full]
 
 policy:
   seeds: [0]

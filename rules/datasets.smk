@@ -1,8 +1,8 @@
-# Stage 3: the paper's datasets per task (A/B x 1/2/3, ablations) and the frame-count table.
+# Stage 3: the paper's datasets per task (A/B x 1/2/3, ablations, expansion) and the frame-count table.
 
 DATASET_CODE = code_digest(
     "src/tsdpipe/datasets.py", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py",
-    "src/tsd/saliency_file.py", "src/tsdpipe/cli_util.py",
+    "src/tsd/saliency_file.py", "src/tsdpipe/cli_util.py", "src/tsdpipe/integrity.py",
 )
 
 
@@ -12,7 +12,10 @@ rule dataset:
         unpack(dataset_inputs),
     output:
         data=result("{task}", "datasets", "{name}.hdf5"),
+        digest=result("{task}", "datasets", "{name}.hdf5.sha256"),
         row=result("{task}", "datasets", "{name}.json"),
+    wildcard_constraints:
+        name="|".join(SLICED_DATASETS),
     params:
         task="{task}",
         name="{name}",
@@ -32,6 +35,49 @@ rule dataset:
         "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
         " --demos {input.demos} {params.saliency} {params.options}"
         " --out {output.data} --row {output.row} 2> {log}"
+
+
+EXPANSION_CODE = code_digest(
+    "src/tsdpipe/expansion.py", "src/tsdpipe/datasets.py", "src/tsdpipe/scripted", "src/tsdpipe/sim.py",
+    "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py", "src/tsd/saliency_file.py",
+    "src/tsdpipe/cli_util.py", "src/tsdpipe/integrity.py",
+)
+
+
+rule expansion_datasets:
+    """A3_expand_salient (A3 + simulator re-recordings of held-out salient intervals) and
+    A3_expand_full (A3 + as many frames of whole held-out demos), with rows and a cost report."""
+    input:
+        demos=result("{task}", "demos.hdf5"),
+        saliency=result("{task}", "saliency.h5"),
+    output:
+        salient=result("{task}", "datasets", "A3_expand_salient.hdf5"),
+        salient_digest=result("{task}", "datasets", "A3_expand_salient.hdf5.sha256"),
+        salient_row=result("{task}", "datasets", "A3_expand_salient.json"),
+        full=result("{task}", "datasets", "A3_expand_full.hdf5"),
+        full_digest=result("{task}", "datasets", "A3_expand_full.hdf5.sha256"),
+        full_row=result("{task}", "datasets", "A3_expand_full.json"),
+        report=result("{task}", "datasets", "expansion.json"),
+    params:
+        task="{task}",  # the cache key hashes params, not wildcards
+        options=dataset_options(),
+        expansion=expansion_options(),
+        code=EXPANSION_CODE,
+    log:
+        log_path("{task}", "dataset_expansion.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    cache: True
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=60,
+    shell:
+        "python -m tsdpipe.expansion build --task {params.task} --demos {input.demos}"
+        " --saliency {input.saliency} {params.options} {params.expansion}"
+        " --out-salient {output.salient} --row-salient {output.salient_row}"
+        " --out-full {output.full} --row-full {output.full_row} --report {output.report}"
+        " --no-progress 2> {log}"
 
 
 rule frames_table:

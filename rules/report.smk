@@ -18,7 +18,7 @@ rule summary:
 
 
 rule result_figures:
-    """Success vs frames per task, and the ablation bars."""
+    """Success vs frames per task, the ablation bars and the expansion bars."""
     input:
         frames=result("tables", "frames.csv"),
         success=result("tables", "success.csv"),
@@ -29,16 +29,19 @@ rule result_figures:
             category="Results",
         ),
         report(multiext(figure("ablations"), ".png", ".pdf"), caption="../report/ablations.rst", category="Results"),
+        report(multiext(figure("expansion"), ".png", ".pdf"), caption="../report/expansion.rst", category="Results"),
     params:
         success_vs_frames=lambda wildcards, output: output[0].removesuffix(".png"),
         ablations=lambda wildcards, output: output[2].removesuffix(".png"),
+        expansion=lambda wildcards, output: output[4].removesuffix(".png"),
     log:
         log_path("result_figures.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports figures --frames {input.frames} --success {input.success}"
-        " --success-vs-frames {params.success_vs_frames} --ablations {params.ablations} 2> {log}"
+        " --success-vs-frames {params.success_vs_frames} --ablations {params.ablations}"
+        " --expansion {params.expansion} 2> {log}"
 
 
 rule manifest:

@@ -87,13 +87,17 @@ properties:
     default: {}
     properties:
       names:
-        description: Datasets to build per task.
+        description: >
+          Datasets to build per task. A3_expand_salient / A3_expand_full (dataset expansion: A3 plus
+          new simulator recordings of the held-out demos' salient intervals / plus as many frames of
+          whole held-out demos) need the scripted source (demos.source scripted) and re-run the
+          simulator; one job builds both.
         type: array
         uniqueItems: true
         items:
           type: string
-          enum: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
-        default: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
+          enum: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise, A3_expand_salient, A3_expand_full]
+        default: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise, A3_expand_salient, A3_expand_full]
       a_fraction:
         description: Share of the demos in the base subset A.
         type: number
@@ -128,10 +132,31 @@ properties:
         maximum: 1
         default: 0.1
       seed:
-        description: Seed of the subset draw, tie-breaking and random chunks.
+        description: Seed of the subset draw, tie-breaking and random chunks (and of the expansion's held-out order and re-recording noise).
         type: integer
         minimum: 0
         default: 0
+      expansion:
+        description: >
+          Budget of the expansion datasets (A3_expand_salient, A3_expand_full). The held-out demos
+          (those not in A) are taken in a seeded order; the salient intervals of the first
+          held_out_share of them are re-recorded (about one demo of simulation per interval), and
+          A3_expand_full gets exactly as many frames of whole held-out demos.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          held_out_share:
+            description: Share of the held-out demos whose salient intervals are re-recorded.
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            default: 1.0
+          max_new_frames:
+            description: Cap on the frames added to A3 (intervals that would exceed it are skipped); null = no cap.
+            type: [integer, "null"]
+            minimum: 1
+            default: null
   policy:
     description: Diffusion Policy training and robosuite evaluation (stages 4-5).
     type: object

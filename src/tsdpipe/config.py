@@ -71,6 +71,17 @@ def coerce_strings(config, schema: dict):
     return config
 
 
+def cross_field_errors(config: dict) -> list[str]:
+    """Problems between sections that a schema cannot express (config with defaults filled)."""
+    from tsdpipe.datasets import DATASETS
+
+    expansion = [n for n in config["datasets"]["names"] if DATASETS[n].kind == "expansion"]
+    if expansion and config["demos"]["source"] != "scripted":
+        return [f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "
+                f"needs demos.source scripted (not {config['demos']['source']!r}); remove them from datasets.names"]
+    return []
+
+
 def config_errors(config: dict, schema: dict) -> list[str]:
     """One line per violation of the schema, e.g. ``demos: unknown key(s) 'n_demo'; allowed: ...``."""
     validator = jsonschema.Draft202012Validator(schema)

@@ -15,13 +15,16 @@ import pandas as pd  # noqa: E402
 
 from tsd.plots import save  # noqa: E402,F401  (one way to write a figure: PNG + PDF)
 
-# One colour per dataset family: full (3), TSD-condensed (2), random (1), ablations.
+# One colour per dataset family: full (3), TSD-condensed (2), random (1), ablations, expansion.
 DATASET_STYLE = {
     "A3": ("#495057", "o"), "B3": ("#212529", "o"),
     "A2": ("#74b0f4", "s"), "B2": ("#1f6fd1", "s"),
     "A1": ("#ffa94d", "^"), "B1": ("#e8590c", "^"),
     "B2_no_agile": ("#9775fa", "D"), "B2_no_precise": ("#e64980", "D"),
+    "A3_expand_full": ("#8ce99a", "P"), "A3_expand_salient": ("#2b8a3e", "P"),
 }
+ABLATIONS = ("B3", "B2", "B2_no_agile", "B2_no_precise")
+EXPANSION = ("A3", "A3_expand_full", "A3_expand_salient")
 
 
 def _errors(rows: pd.DataFrame) -> np.ndarray:
@@ -52,9 +55,13 @@ def success_vs_frames(pooled: pd.DataFrame):
     return fig
 
 
-def ablation_bars(pooled: pd.DataFrame):
-    """Success (%) of B3, B2 and the B2 ablations per task, with 95% intervals."""
-    order = [n for n in ("B3", "B2", "B2_no_agile", "B2_no_precise") if n in set(pooled["dataset"])]
+def dataset_bars(pooled: pd.DataFrame, names, title: str):
+    """Success (%) of the named datasets side by side per task, with 95% intervals.
+
+    ``names`` in plotting order; those without results are left out. Used for the ablations
+    (:data:`ABLATIONS`) and the dataset expansion (:data:`EXPANSION`).
+    """
+    order = [n for n in names if n in set(pooled["dataset"])]
     tasks = sorted(pooled["task"].unique())
     fig, ax = plt.subplots(figsize=(max(5.0, 1.8 * len(tasks) * max(1, len(order)) / 2), 3.8))
     width = 0.8 / max(1, len(order))
@@ -68,7 +75,7 @@ def ablation_bars(pooled: pd.DataFrame):
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
     ax.legend(frameon=False, ncol=len(order), loc="upper center", bbox_to_anchor=(0.5, -0.12))
-    ax.set_title("Ablations: TSD-condensed B2 without agile / without precise segments")
+    ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     return fig

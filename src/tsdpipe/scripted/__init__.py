@@ -15,6 +15,15 @@ action, the action (clipped to [-1, 1]), the observation after it, the reward an
 check first holds, and only while it keeps holding; an attempt fails after the task's
 ``max_steps``.
 
+Re-recording an interval (dataset expansion)
+--------------------------------------------
+``record_interval(env, task, demo, start, end, seed)`` rebuilds a recorded demo's expert from its
+scene, initial state and ``expert_seed`` (the same path as ``record_demo``), replays it to
+``start`` checking every state and action bit for bit (``ReplayMismatch`` otherwise), reseeds the
+expert's generator in place and records ``end - start`` new samples from the demo's exact state
+at ``start``; it then runs on to check the task still succeeds.  The reseeding changes the step
+noise and phase-start choices; what the expert drew when it was built (its plan) stays.
+
 Motion model (tsdpipe.scripted.core / tasks)
 --------------------------------------------
 A phase tracker in Cartesian space: each phase has a goal re-evaluated every step from the
@@ -47,7 +56,8 @@ import numpy as np
 from tsdpipe import sim
 from tsdpipe.robomimic_io import Demo
 
-__all__ = ["generate_demos", "replay_check", "EXPERTS", "NOT_IMPLEMENTED", "record_demo"]
+__all__ = ["generate_demos", "replay_check", "EXPERTS", "NOT_IMPLEMENTED", "record_demo",
+           "record_interval", "continuation_seed", "ReplayMismatch"]
 
 NOT_IMPLEMENTED: dict[str, str] = {
     "tool_hang": (
@@ -95,21 +105,36 @@ def expert_seed(task: str, seed: int, attempt: int) -> int:
     return int(np.random.SeedSequence([int(seed), _TASK_SALT[task], 2, int(attempt)]).generate_state(1)[0])
 
 
+def continuation_seed(task: str, seed: int, demo: int, start: int) -> int:
+    """Seed of the fresh expert randomness of a re-recorded interval (dataset expansion)."""
+    return int(np.random.SeedSequence([int(seed), _TASK_SALT[task], 3, int(demo), int(start)]).generate_state(1)[0])
+
+
 def _stack(dicts: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.stack([d[k] for d in dicts]) for k in dicts[0]}
+
+
+def _start_expert(env, task: str, model_file: str, s0: np.ndarray, expert_seed_value: int):
+    """Restore a scene and state and build the task's expert there, as every recording starts.
+
+    Returns ``(expert, rng, extra, obs)``: the expert, the generator it draws from, the number of
+    steps a recording runs on after first success, and the observation at ``s0``. The order of
+    the draws is part of what makes a demo reproducible from its ``expert_seed``.
+    """
+    obs = sim.restore(env, model_file, s0)
+    rng = np.random.default_rng(expert_seed_value)
+    expert = _experts()[task](env, rng)
+    extra = int(rng.integers(5, 16))
+    return expert, rng, extra, obs
 
 
 def record_demo(env, task: str, expert_seed_value: int) -> tuple[Demo | None, dict]:
     """Run one attempt on ``env`` (reset here); the Demo if it succeeded, and attempt info."""
     spec = sim.task_spec(task)
-    cls = _experts()[task]
     env.reset()
     xml = sim.model_xml(env)
     s0 = sim.sim_state(env)
-    obs = sim.restore(env, xml, s0)
-    rng = np.random.default_rng(expert_seed_value)
-    expert = cls(env, rng)
-    extra = int(rng.integers(5, 16))
+    expert, rng, extra, obs = _start_expert(env, task, xml, s0, expert_seed_value)
     states, obs_l, next_l, actions, rewards = [], [], [], [], []
     first_success = None
     for t in range(spec.max_steps):
@@ -134,21 +159,106 @@ def record_demo(env, task: str, expert_seed_value: int) -> tuple[Demo | None, di
             "phase": getattr(expert.trackers[0].phase, "name", "done")}
     if first_success is None:
         return None, info
-    n = len(actions)
-    dones = np.zeros(n, dtype=np.int64)
-    dones[-1] = 1
-    demo = Demo(
-        actions=np.stack(actions),
-        states=np.stack(states),
-        obs=_stack(obs_l),
-        next_obs=_stack(next_l),
-        rewards=np.asarray(rewards, dtype=np.float64),
-        dones=dones,
-        model_file=xml,
-        attrs={"expert_seed": int(expert_seed_value), "source": "scripted",
-               "first_success_step": int(first_success)},
-    )
+    demo = _recorded_demo(states, obs_l, next_l, actions, rewards, xml,
+                          {"expert_seed": int(expert_seed_value), "source": "scripted",
+                           "first_success_step": int(first_success)})
     return demo, info
+
+
+def _recorded_demo(states, obs_l, next_l, actions, rewards, model_file: str, attrs: dict) -> Demo:
+    """A Demo from per-step lists; ``done`` is 1 on the last sample only."""
+    dones = np.zeros(len(actions), dtype=np.int64)
+    dones[-1] = 1
+    return Demo(actions=np.stack(actions), states=np.stack(states), obs=_stack(obs_l), next_obs=_stack(next_l),
+                rewards=np.asarray(rewards, dtype=np.float64), dones=dones, model_file=model_file, attrs=attrs)
+
+
+class ReplayMismatch(RuntimeError):
+    """The expert rebuilt from a demo's ``expert_seed`` does not reproduce the recorded demo."""
+
+
+def _eef_deviation(obs: dict[str, np.ndarray], reference: dict[str, np.ndarray]) -> float:
+    keys = [k for k in obs if k.endswith("_eef_pos") and k in reference]
+    return max((float(np.max(np.linalg.norm(obs[k] - reference[k], axis=-1))) for k in keys), default=0.0)
+
+
+def record_interval(env, task: str, demo: Demo, start: int, end: int,
+                    continuation_seed_value: int) -> tuple[Demo | None, dict]:
+    """A new recording of frames ``[start, end)`` of a scripted demo (dataset expansion).
+
+    The demo's expert is rebuilt from its scene, initial state and ``expert_seed`` attribute and
+    replayed on ``env`` up to ``start``; every state and action must equal the recorded ones bit
+    for bit, else :class:`ReplayMismatch` (the expert or the simulator changed since the demo was
+    recorded). At ``start`` the generator the expert draws from (step noise, phase-start choices)
+    is reseeded in place with ``continuation_seed_value``, and ``end - start`` samples are
+    recorded from there: the first state is the demo's state at ``start`` exactly, what follows
+    is a new realisation. What the expert drew when it was built (durations, via points, targets,
+    its style) stays that of the source demo. The expert then runs on until the task's success
+    check holds (at any step from ``start``) or ``max_steps``.
+
+    Returns ``(Demo or None, info)``: None if the continuation never succeeds. ``info``: success,
+    success_step, steps (env steps taken in all), max_eef_deviation_m (largest end-effector
+    distance from the source demo over the interval).
+    """
+    spec = sim.task_spec(task)
+    if "expert_seed" not in demo.attrs:
+        raise ValueError(
+            "re-recording an interval needs a scripted demo (attribute 'expert_seed'): the scripted "
+            "expert must be rebuilt to reach the interval's start state; demos from another source "
+            "(e.g. downloaded Robomimic human data) cannot be expanded this way")
+    if task in NOT_IMPLEMENTED or task not in _experts():
+        raise NotImplementedError(f"scripted expert for {task!r}: {NOT_IMPLEMENTED.get(task, 'not implemented')}")
+    if not 0 <= start < end <= demo.num_samples:
+        raise ValueError(f"interval [{start}, {end}) is not inside the demo's {demo.num_samples} samples")
+    expert, rng, _, obs = _start_expert(env, task, demo.model_file, demo.states[0], int(demo.attrs["expert_seed"]))
+    for t in range(start + 1):
+        state = sim.sim_state(env)
+        if not np.array_equal(state, demo.states[t]):
+            same_shape = state.shape == demo.states[t].shape
+            diff = float(np.max(np.abs(state - demo.states[t]))) if same_shape else float("nan")
+            raise ReplayMismatch(
+                f"rebuilt expert (expert_seed={int(demo.attrs['expert_seed'])}) leaves the recorded demo at step {t}: "
+                f"state differs by up to {diff:.3g}; the expert or the simulator changed since it was recorded")
+        if t == start:
+            break
+        action = np.clip(np.asarray(expert.act(), dtype=np.float64), -1.0, 1.0)
+        if not np.array_equal(action, demo.actions[t]):
+            raise ReplayMismatch(
+                f"rebuilt expert (expert_seed={int(demo.attrs['expert_seed'])}) acts differently at step {t} "
+                f"(up to {float(np.max(np.abs(action - demo.actions[t]))):.3g}); the expert or the simulator "
+                "changed since the demo was recorded")
+        raw, _, _, _ = env.step(action)
+        obs = sim.low_dim_obs(raw)
+    rng.bit_generator.state = np.random.default_rng(continuation_seed_value).bit_generator.state
+    states, obs_l, next_l, actions, rewards = [], [], [], [], []
+    success_step = None
+    steps = start
+    for t in range(start, spec.max_steps):
+        action = np.clip(np.asarray(expert.act(), dtype=np.float64), -1.0, 1.0)
+        if t < end:
+            states.append(sim.sim_state(env))
+            obs_l.append(obs)
+            actions.append(action)
+        raw, reward, _, _ = env.step(action)
+        steps += 1
+        obs = sim.low_dim_obs(raw)
+        if t < end:
+            next_l.append(obs)
+            rewards.append(float(reward))
+        if success_step is None and sim.is_success(env):
+            success_step = t
+        if success_step is not None and t >= end - 1:
+            break
+    new = _recorded_demo(states, obs_l, next_l, actions, rewards, demo.model_file,
+                         {"source": "scripted", "source_expert_seed": int(demo.attrs["expert_seed"]),
+                          "continuation_seed": int(continuation_seed_value)})
+    deviation = _eef_deviation(new.obs, {k: v[start:end] for k, v in demo.obs.items()})
+    info = {"success": success_step is not None, "success_step": success_step, "steps": steps,
+            "max_eef_deviation_m": deviation}
+    if success_step is None:
+        return None, info
+    new.attrs["continuation_success_step"] = int(success_step)
+    return new, info
 
 
 def generate_demos(task: str, n_demos: int, seed: int, *, max_attempts: int | None = None,

@@ -5,6 +5,8 @@ import hashlib
 import json
 import os
 import shlex
+import sys
+import tempfile
 from pathlib import Path
 
 from snakemake.exceptions import WorkflowError
@@ -12,7 +14,9 @@ from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
-from tsdpipe.config import coerce_strings, config_errors, load_schema
+from tsdpipe import runlock
+from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
+from tsdpipe.datasets import DATASETS, SLICED_DATASETS
 
 REPO = Path(workflow.basedir)
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
@@ -25,14 +29,43 @@ _config_problems = config_errors(config, _schema)
 if _config_problems:
     raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))
 validate(config, str(SCHEMA), set_default=True)
+_config_problems = cross_field_errors(config)
+if _config_problems:
+    raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))
+
+# A kernel lock per working directory: a second live run stops here, and lock files left by a
+# killed run are removed, so a rerun after SIGKILL needs no `--unlock` (tsdpipe/runlock.py).
+if workflow.is_main_process and not workflow.output_settings.dryrun:
+    try:
+        for _stale in runlock.claim(os.getcwd()):
+            print(f"removed a stale lock left by a killed run: {_stale}", file=sys.stderr)
+    except runlock.ConcurrentRunError as _err:
+        raise WorkflowError(str(_err))
 
 RESULTS = config["results_dir"]
 TASKS = config["tasks"]
 
+
+def require_writable(key, folder, change):
+    """Stop before any job if ``folder`` (setting ``key``) cannot be written, naming both."""
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise WorkflowError(f"{key}: cannot write to {os.path.abspath(folder)!r} ({err.strerror or err}); "
+                            f"choose a writable folder: {change}") from None
+
+
 # Between-workflow cache (`cache: True` rules, activated with --cache by profiles/default).
 # Default location inside the repo (git-ignored); set SNAKEMAKE_OUTPUT_CACHE to share one.
 CACHE_DIR = os.environ.setdefault("SNAKEMAKE_OUTPUT_CACHE", str(REPO / ".cache" / "snakemake"))
-Path(CACHE_DIR).mkdir(parents=True, exist_ok=True)
+if workflow.is_main_process and not workflow.output_settings.dryrun:
+    require_writable("results_dir", RESULTS, "--config results_dir=<folder>")
+    require_writable("figures_dir", config["figures_dir"], "--config figures_dir=<folder>")
+    require_writable("SNAKEMAKE_OUTPUT_CACHE", CACHE_DIR, "export SNAKEMAKE_OUTPUT_CACHE=<folder>")
+else:
+    Path(CACHE_DIR).mkdir(parents=True, exist_ok=True)
 
 
 def code_digest(*paths):
@@ -69,8 +102,11 @@ def log_path(*parts):
 
 
 TSD_FIGURES = ("trajectories", "entropy", "centripetal")
+RESULT_FIGURES = ("success_vs_frames", "ablations", "expansion")
 DATASET_NAMES = config["datasets"]["names"]
 FULL_DATASETS = ("A3", "B3")
+# Built together by rule expansion_datasets (simulator re-recordings); the rest by rule dataset.
+EXPANSION_DATASETS = tuple(n for n in DATASETS if n not in SLICED_DATASETS)
 
 
 def tsd_options():
@@ -94,6 +130,13 @@ def dataset_options():
     )
 
 
+def expansion_options():
+    """`--held-out-share` and `--max-new-frames` of `python -m tsdpipe.expansion build`."""
+    section = config["datasets"]["expansion"]
+    cap = section["max_new_frames"]
+    return f"--held-out-share {section['held_out_share']} --max-new-frames {'null' if cap is None else cap}"
+
+
 def dataset_inputs(wildcards):
     """A dataset's inputs: the demos, plus the TSD masks unless it keeps whole trajectories."""
     inputs = {"demos": result(wildcards.task, "demos.hdf5")}
@@ -109,7 +152,10 @@ def tsd_targets():
 
 
 def dataset_targets():
-    return expand(result("{task}", "datasets", "{name}.hdf5"), task=TASKS, name=DATASET_NAMES) + [
+    expansion = expand(result("{task}", "datasets", "expansion.json"), task=TASKS) if any(
+        n in EXPANSION_DATASETS for n in DATASET_NAMES
+    ) else []
+    return expand(result("{task}", "datasets", "{name}.hdf5"), task=TASKS, name=DATASET_NAMES) + expansion + [
         result("tables", "frames.csv"),
         result("tables", "frames.md"),
     ]
@@ -132,7 +178,7 @@ def policy_targets():
 
 def report_targets():
     return [result("summary.md"), result("manifest.json")] + expand(
-        figure("{name}.{ext}"), name=("success_vs_frames", "ablations"), ext=("png", "pdf")
+        figure("{name}.{ext}"), name=RESULT_FIGURES, ext=("png", "pdf")
     )
 
 
@@ -140,7 +186,7 @@ def manifest_inputs():
     """Every artifact the manifest vouches for: all targets but the manifest itself."""
     return demo_targets() + tsd_targets() + dataset_targets() + policy_targets() + [
         result("summary.md")
-    ] + expand(figure("{name}.{ext}"), name=("success_vs_frames", "ablations"), ext=("png", "pdf"))
+    ] + expand(figure("{name}.{ext}"), name=RESULT_FIGURES, ext=("png", "pdf"))
 
 
 def demo_targets():

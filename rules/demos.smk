@@ -5,7 +5,7 @@ DEMOS = config["demos"]
 DEMO_CODE = code_digest(
     "src/tsdpipe/demos.py", "src/tsdpipe/sim.py", "src/tsdpipe/robomimic_io.py",
     "src/tsdpipe/validate.py", "src/tsdpipe/cli_util.py", "src/tsdpipe/scripted",
-    "src/tsdpipe/sources", "src/tsdpipe/download.py",
+    "src/tsdpipe/sources", "src/tsdpipe/download.py", "src/tsdpipe/integrity.py",
 )
 
 
@@ -15,6 +15,7 @@ if DEMOS["source"] == "scripted":
         """Successful demos of the robosuite scripted expert."""
         output:
             demos=result("{task}", "demos.hdf5"),
+            digest=result("{task}", "demos.hdf5.sha256"),
             stats=result("{task}", "demos.json"),
         params:
             task="{task}",  # the cache key hashes params, not wildcards
@@ -40,6 +41,7 @@ else:
         """Robomimic PH low-dim demos: downloaded (verified against the lock file), imported."""
         output:
             demos=result("{task}", "demos.hdf5"),
+            digest=result("{task}", "demos.hdf5.sha256"),
             stats=result("{task}", "demos.json"),
         params:
             task="{task}",

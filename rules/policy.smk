@@ -1,6 +1,7 @@
 # Stages 4-5: a Diffusion Policy per (task, dataset, seed), evaluated by robosuite rollouts.
 
-POLICY_CODE = code_digest("src/policy", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/sim.py")
+POLICY_CODE = code_digest("src/policy", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/sim.py",
+                          "src/tsdpipe/integrity.py")
 
 
 rule train_policy:
@@ -12,6 +13,7 @@ rule train_policy:
         result("{task}", "datasets", "{name}.hdf5"),
     output:
         policy=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt"),
+        digest=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt.sha256"),
         summary=result("{task}", "policies", "{name}", "seed{seed}", "train.json"),
     params:
         key="{task}/{name}/{seed}",  # the cache key hashes params, not wildcards

@@ -1,6 +1,7 @@
 # Stage 2: the Trajectory Saliency Detector per task: masks + curves, and the saliency figures.
 
-TSD_CODE = code_digest("src/tsd", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py")
+TSD_CODE = code_digest("src/tsd", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py",
+                       "src/tsdpipe/integrity.py")
 
 
 rule tsd_detect:
@@ -9,6 +10,7 @@ rule tsd_detect:
         result("{task}", "demos.hdf5"),
     output:
         saliency=result("{task}", "saliency.h5"),
+        digest=result("{task}", "saliency.h5.sha256"),
         summary=result("{task}", "saliency.json"),
     params:
         task="{task}",

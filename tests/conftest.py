@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from pipeline_helpers import run_snakemake
+from pipeline_helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -14,3 +14,19 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 @pytest.fixture
 def snakemake_run():
     return run_snakemake
+
+
+@pytest.fixture(scope="session")
+def smoke_first_run(tmp_path_factory):
+    """One complete smoke run from scratch, with its own empty cache.
+
+    Returns {"work", "cache", "log", "outputs"}; ``outputs`` (sha256 of the deterministic
+    outputs) is taken right after the run, before any test changes the folder.
+    """
+    root = tmp_path_factory.mktemp("smoke_first_run")
+    work, cache = root / "work", root / "cache"
+    work.mkdir()
+    cache.mkdir()
+    proc = run_snakemake(work, "-j2", "all", "--configfile", str(SMOKE_CONFIG), cache_dir=cache)
+    return {"work": work, "cache": cache, "log": proc.stdout + proc.stderr,
+            "outputs": deterministic_outputs(work)}

@@ -54,3 +54,30 @@ def test_command_line_strings_become_the_types_the_schema_wants():
     bad = {"demos": {"n_demos": "five"}}
     coerce_strings(bad, SCHEMA)
     assert config_errors(bad, SCHEMA) == ["demos.n_demos: 'five' should be of type integer"]
+
+
+def test_schema_lists_exactly_the_datasets_the_code_builds():
+    from tsdpipe.datasets import DATASETS
+
+    names = SCHEMA["properties"]["datasets"]["properties"]["names"]
+    assert names["items"]["enum"] == list(DATASETS)
+    assert set(names["default"]) <= set(DATASETS)
+
+
+def test_expansion_with_downloaded_demos_is_refused_by_name(tmp_path, snakemake_run):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("demos: {source: robomimic}\ndatasets: {names: [A3, A3_expand_salient]}\n")
+    proc = snakemake_run(tmp_path, "-n", "--configfile", str(bad), check=False)
+    assert proc.returncode != 0
+    assert "datasets.names: A3_expand_salient re-record demos with the scripted expert" in proc.stdout + proc.stderr
+
+
+def test_the_default_profile_caches_exactly_the_rules_marked_cache():
+    import re
+
+    marked = set()
+    for smk in (REPO / "rules").glob("*.smk"):
+        blocks = re.split(r"^\s*rule (\w+):", smk.read_text(), flags=re.M)
+        marked |= {name for name, body in zip(blocks[1::2], blocks[2::2]) if re.search(r"^\s+cache: True", body, re.M)}
+    profile = yaml.safe_load((REPO / "profiles" / "default" / "config.yaml").read_text())
+    assert marked and set(profile["cache"]) == marked

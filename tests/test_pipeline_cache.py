@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from PIL import Image
 
-from pipeline_helpers import REPO, run_snakemake
+from pipeline_helpers import SMOKE_CONFIG, SMOKE_DATASETS, run_snakemake
 from tsdpipe import robomimic_io
 from tsdpipe.validate import validate_demo_file
 
@@ -51,7 +53,7 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
                 image.verify()
         elif figure.suffix == ".pdf":
             assert figure.read_bytes()[:5] == b"%PDF-"
-    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 6
+    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 7
     summary = (res / "summary.md").read_text()
     assert "## lift" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
     manifest = json.loads((res / "manifest.json").read_text())
@@ -63,11 +65,9 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
 
 
 @pytest.mark.slow
-def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependents(tmp_path):
-    work, cache = tmp_path / "work", tmp_path / "cache"
-    work.mkdir()
-    cache.mkdir()
-    config = REPO / "configs" / "smoke.yaml"
+def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependents(smoke_first_run, tmp_path):
+    work, cache = smoke_first_run["work"], smoke_first_run["cache"]
+    config = SMOKE_CONFIG
 
     def run(*extra):
         proc = run_snakemake(work, "-j2", "all", "--configfile", str(config), *extra, cache_dir=cache)
@@ -75,15 +75,18 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
 
     res = "results/smoke/lift"
     demos, stats, replay = f"{res}/demos.hdf5", f"{res}/demos.json", f"{res}/replay.json"
-    saliency = {f"{res}/saliency.h5", f"{res}/saliency.json", f"{res}/convergence.json",
+    digests = {f"{demos}.sha256"}
+    saliency = {f"{res}/saliency.h5", f"{res}/saliency.h5.sha256", f"{res}/saliency.json", f"{res}/convergence.json",
                 "figures/smoke/lift/tsd_convergence.png", "figures/smoke/lift/tsd_convergence.pdf"}
-    names = ("A3", "B2", "B1")
-    datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "json")}
-    policies = {f"{res}/policies/{n}/seed0/{f}" for n in names for f in ("policy.pt", "train.json")}
+    names = SMOKE_DATASETS
+    datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "hdf5.sha256", "json")}
+    datasets.add(f"{res}/datasets/expansion.json")
+    policies = {f"{res}/policies/{n}/seed0/{f}" for n in names
+                for f in ("policy.pt", "policy.pt.sha256", "train.json")}
     evals = {f"{res}/eval/{n}/seed0.json" for n in names}
 
-    first = run()
-    assert computed(first) == {demos, stats, replay} | saliency | datasets | policies | evals
+    first = smoke_first_run["log"]
+    assert computed(first) == {demos, stats, replay} | digests | saliency | datasets | policies | evals
     check_smoke_outputs(work, names)
     generation = json.loads((work / stats).read_text())
 
@@ -109,3 +112,26 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
 
     # a dry run after a complete run has nothing left to do
     assert "Nothing to be done" in run("-n")
+
+    # a corrupted cache entry: the results file is a symlink into the cache; flip one byte
+    corrupted = work / f"{res}/datasets/B2.hdf5"
+    entry = corrupted.resolve()
+    assert entry.is_relative_to(cache)
+    original = entry.read_bytes()
+    damaged = bytearray(original)
+    damaged[len(damaged) // 2] ^= 0xFF
+    entry.write_bytes(bytes(damaged))
+    # a stage that reads it refuses it, naming the file and the repair
+    refused = subprocess.run([sys.executable, "-m", "policy", "train", "--data", str(corrupted),
+                              "--out", str(tmp_path / "refused")], capture_output=True, text=True)
+    assert refused.returncode == 2 and "B2.hdf5" in refused.stderr and "corrupted" in refused.stderr
+    assert not (tmp_path / "refused" / "policy.pt").exists()
+    check = subprocess.run([sys.executable, "-m", "tsdpipe.integrity", "check", str(work / "results"), "--repair"],
+                           capture_output=True, text=True)
+    assert check.returncode == 0 and f"corrupted: {corrupted}" in check.stderr, check.stderr
+    assert not corrupted.exists() and not entry.exists()
+    # the rerun rebuilds exactly that dataset (bit for bit); its policy is still a cache hit,
+    # its key being the dataset's provenance, not its bytes
+    sixth = run()
+    assert computed(sixth) == {f"{res}/datasets/B2.{e}" for e in ("hdf5", "hdf5.sha256", "json")}
+    assert corrupted.read_bytes() == original

@@ -61,7 +61,7 @@ def test_failed_write_leaves_previous_file_untouched(tmp_path):
     with pytest.raises(ValueError, match="demo_9"):
         rio.write_demos(path, [make_demo(6)], {"env_name": "Lift"}, masks={"train": ["demo_9"]})
     assert path.read_bytes() == before
-    assert list(tmp_path.iterdir()) == [path]
+    assert sorted(tmp_path.iterdir()) == [path, path.with_name("demos.hdf5.sha256")]
 
 
 def test_missing_file_and_missing_key_are_named(tmp_path):

@@ -56,7 +56,10 @@ def _tags(items: Sequence[str]) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from tsdpipe.validate import validate_demo_file
+
     args = _parser().parse_args(argv)
+    validate_demo_file(args.data)
     if args.command == "train":
         from policy.config import load_config, parse_set
         from policy.train import train

@@ -293,6 +293,9 @@ def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPol
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such policy file")
+    from tsdpipe import integrity
+
+    integrity.verify(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # noqa: BLE001 - any unpickling failure is a bad input file

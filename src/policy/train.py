@@ -10,8 +10,10 @@ Outputs in ``out_dir``:
 from __future__ import annotations
 
 import copy
+import errno
 import math
 import os
+import shutil
 import random
 import time
 from pathlib import Path
@@ -23,7 +25,7 @@ import torch
 from policy.config import PolicyConfig
 from policy.data import SequenceDataset, obs_keys_for
 from policy.model import DiffusionPolicy, count_parameters, policy_payload, resolve_device
-from tsdpipe import robomimic_io
+from tsdpipe import integrity, robomimic_io
 from tsdpipe.cli_util import write_json
 from tsdpipe.download import sha256_of
 
@@ -72,8 +74,16 @@ def lr_lambda(cfg: PolicyConfig) -> Callable[[int], float]:
 
 def _atomic_save(obj, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as err:
+        tmp.unlink(missing_ok=True)
+        # torch reports a full disk as an opaque RuntimeError from its zip writer
+        free = shutil.disk_usage(path.parent).free
+        code = err.errno if isinstance(err, OSError) and err.errno else errno.ENOSPC if free < 1 << 20 else None
+        message = f"{path}: not written ({err}); {free} bytes free on its disk"
+        raise (OSError(code, message, str(path)) if code else OSError(message)) from None
 
 
 def _config_diff(a: dict, b: dict) -> list[str]:
@@ -228,6 +238,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     steps_this_run = step - first_step
     save_checkpoint()
     _atomic_save(policy_payload(ema.model, obs_keys, env_args, step), out_dir / POLICY)
+    integrity.record(out_dir / POLICY)
 
     k = cfg.log_every
     curve = [[min(i + k, len(losses)), float(np.mean(losses[i:i + k]))] for i in range(0, len(losses), k)]

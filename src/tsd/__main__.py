@@ -66,7 +66,10 @@ def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]
     from tsd.detect import detect
     from tsdpipe import robomimic_io
 
+    from tsdpipe.validate import validate_demo_file
+
     config = make_config(args.config, parse_overrides(args.set))
+    validate_demo_file(args.input)
     names = robomimic_io.list_demos(args.input)
     env_args = robomimic_io.read_env_args(args.input)
     hz = float(env_args.get("env_kwargs", {}).get("control_freq", args.hz))

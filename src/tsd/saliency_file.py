@@ -17,13 +17,14 @@ a frame is precise (agile) if it is precise (agile) for either arm.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Sequence
 
 import h5py
 import numpy as np
+
+from tsdpipe import integrity
 
 FORMAT = "tsd-saliency/1"
 REFERENCE_CURVES = ("entropy_raw", "entropy_weighted", "rest_weight", "velocity_variance",
@@ -38,37 +39,29 @@ _RESULT_FIELD = {"warping_path": "warping_paths"}
 def write_saliency(path: str | Path, demo_names: Sequence[str], per_arm: dict, *, source_file: str,
                    source_sha256: str, hz: float) -> None:
     """Write per-arm :class:`tsd.Saliency` results and their combined masks, atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     arms = list(per_arm)
     first = per_arm[arms[0]]
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(format=FORMAT, source_file=str(source_file), source_sha256=source_sha256,
-                           hz=float(hz), arms=json.dumps(arms), combine="or",
-                           config=json.dumps(asdict(first.config), sort_keys=True, default=str))
+    with integrity.written_hdf5(path) as f:
+        f.attrs.update(format=FORMAT, source_file=str(source_file), source_sha256=source_sha256,
+                       hz=float(hz), arms=json.dumps(arms), combine="or",
+                       config=json.dumps(asdict(first.config), sort_keys=True, default=str))
+        for i, name in enumerate(demo_names):
+            g = f.create_group(f"demos/{name}")
+            g["precise"] = np.any([per_arm[a].precise[i] for a in arms], axis=0).astype(np.uint8)
+            g["agile"] = np.any([per_arm[a].agile[i] for a in arms], axis=0).astype(np.uint8)
+        for arm, sal in per_arm.items():
+            g = f.create_group(f"arms/{arm}")
+            g.attrs.update(reference_index=int(sal.reference_index),
+                           reference_demo=demo_names[sal.reference_index],
+                           valley_threshold=float(sal.valley_threshold),
+                           degenerate=sal.degenerate or "")
+            for curve in REFERENCE_CURVES:
+                g[f"curves/{curve}"] = np.asarray(getattr(sal, curve))
             for i, name in enumerate(demo_names):
-                g = f.create_group(f"demos/{name}")
-                g["precise"] = np.any([per_arm[a].precise[i] for a in arms], axis=0).astype(np.uint8)
-                g["agile"] = np.any([per_arm[a].agile[i] for a in arms], axis=0).astype(np.uint8)
-            for arm, sal in per_arm.items():
-                g = f.create_group(f"arms/{arm}")
-                g.attrs.update(reference_index=int(sal.reference_index),
-                               reference_demo=demo_names[sal.reference_index],
-                               valley_threshold=float(sal.valley_threshold),
-                               degenerate=sal.degenerate or "")
-                for curve in REFERENCE_CURVES:
-                    g[f"curves/{curve}"] = np.asarray(getattr(sal, curve))
-                for i, name in enumerate(demo_names):
-                    d = g.create_group(f"demos/{name}")
-                    for key in PER_DEMO:
-                        value = np.asarray(getattr(sal, _RESULT_FIELD.get(key, key))[i])
-                        d[key] = value.astype(np.uint8) if value.dtype == bool else value
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+                d = g.create_group(f"demos/{name}")
+                for key in PER_DEMO:
+                    value = np.asarray(getattr(sal, _RESULT_FIELD.get(key, key))[i])
+                    d[key] = value.astype(np.uint8) if value.dtype == bool else value
 
 
 def read_masks(path: str | Path) -> tuple[list[str], list[np.ndarray], list[np.ndarray], dict]:
@@ -76,6 +69,7 @@ def read_masks(path: str | Path) -> tuple[list[str], list[np.ndarray], list[np.n
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such saliency file")
+    integrity.verify(path)
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
             raise ValueError(f"{path}: not a TSD saliency file (format {f.attrs.get('format')!r}, expected {FORMAT!r})")
@@ -88,6 +82,7 @@ def read_masks(path: str | Path) -> tuple[list[str], list[np.ndarray], list[np.n
 
 def read_arm(path: str | Path, arm: str) -> dict:
     """Curves and per-demo arrays of one arm, for plots: {"attrs", "curves", "demos": {name: {...}}}."""
+    integrity.verify(path)
     with h5py.File(path, "r") as f:
         g = f[f"arms/{arm}"]
         return {

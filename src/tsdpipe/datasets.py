@@ -13,6 +13,10 @@ Names
     the same trajectories and exactly as many frames as ``2``, in random contiguous chunks.
 ``B2_no_agile`` / ``B2_no_precise``
     ablations: ``B2`` built from the precise (agile) mask alone, same budget.
+``A3_expand_salient`` / ``A3_expand_full``
+    dataset expansion: ``A3`` plus new recordings of salient intervals of the held-out demos
+    (B minus A) / plus as many frames of whole held-out demos. Built together by
+    :mod:`tsdpipe.expansion` (they need the simulator), not by :func:`build`.
 
 How transitional frames are chosen for ``2``: by their distance in frames to the nearest
 salient frame of the same demo, nearest first (ties broken by a seeded shuffle). Salient
@@ -50,8 +54,9 @@ class DatasetSpec:
     ----------
     name : dataset name in tables (``A1`` ... ``B3``, ablations).
     subset : ``"A"`` (base subset) or ``"B"`` (all demos).
-    kind : ``"full"``, ``"tsd"`` (condensed) or ``"random"`` (matched to the ``tsd`` dataset
-        of the same subset and saliency classes).
+    kind : ``"full"``, ``"tsd"`` (condensed), ``"random"`` (matched to the ``tsd`` dataset
+        of the same subset and saliency classes) or ``"expansion"`` (built by
+        :mod:`tsdpipe.expansion`).
     use_precise, use_agile : which saliency classes count as salient.
     """
 
@@ -78,8 +83,12 @@ DATASETS: dict[str, DatasetSpec] = {
         DatasetSpec("B3", "B", "full"),
         DatasetSpec("B2_no_agile", "B", "tsd", use_agile=False),
         DatasetSpec("B2_no_precise", "B", "tsd", use_precise=False),
+        DatasetSpec("A3_expand_salient", "A", "expansion"),
+        DatasetSpec("A3_expand_full", "A", "expansion"),
     )
 }
+# Datasets ``build`` makes from demos and masks alone (the expansion ones need the simulator).
+SLICED_DATASETS = tuple(name for name, spec in DATASETS.items() if spec.kind != "expansion")
 
 
 def sort_by_dataset(table, columns: list[str]):
@@ -257,6 +266,8 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
     Returns the masks and the number of runs shorter than ``params.min_segment_frames`` that
     were dropped. A random baseline matches its condensed dataset's count after that drop.
     """
+    if spec.kind == "expansion":
+        raise ValueError(f"{spec.name} is built by `python -m tsdpipe.expansion build`, not from masks alone")
     if spec.kind == "full":
         return drop_short_runs([np.ones(n, dtype=bool) for n in lengths], params.min_segment_frames)
     if not any(np.asarray(m).any() for m in [*precise, *agile]):
@@ -291,14 +302,9 @@ def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> r
     )
 
 
-def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray], out: str | Path,
-                  *, params: BuildParams, file_attrs: dict, dropped: int = 0) -> dict:
-    """Write the kept segments of the named source demos as a standalone Robomimic file.
-
-    ``dropped`` is the number of short runs already removed from ``keep`` (reported in the row).
-    Returns the frame-count row: source demos, segments, frames, dropped short segments.
-    """
-    env_args = robomimic_io.read_env_args(demo_file)
+def kept_segments(demo_file: str | Path, names: Sequence[str],
+                  keep: Sequence[np.ndarray]) -> tuple[list[robomimic_io.Demo], list[str]]:
+    """The kept runs of the named source demos as segment demos, and each one's source name."""
     segments_out: list[robomimic_io.Demo] = []
     sources: list[str] = []
     with robomimic_io.open_file(demo_file) as f:
@@ -312,6 +318,28 @@ def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np
             for start, end in runs:
                 segments_out.append(_slice_demo(demo, start, end, name))
                 sources.append(name)
+    return segments_out, sources
+
+
+def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray], out: str | Path,
+                  *, params: BuildParams, file_attrs: dict, dropped: int = 0) -> dict:
+    """Write the kept segments of the named source demos as a standalone Robomimic file.
+
+    ``dropped`` is the number of short runs already removed from ``keep`` (reported in the row).
+    Returns the frame-count row: source demos, segments, frames, dropped short segments.
+    """
+    segments_out, sources = kept_segments(demo_file, names, keep)
+    return write_segments(out, segments_out, sources, robomimic_io.read_env_args(demo_file), params=params,
+                          file_attrs=file_attrs, dropped=dropped)
+
+
+def write_segments(out: str | Path, segments_out: Sequence[robomimic_io.Demo], sources: Sequence[str],
+                   env_args: dict, *, params: BuildParams, file_attrs: dict, dropped: int = 0) -> dict:
+    """Write segment demos (``sources[i]``: the source demo name of segment i) as a dataset file.
+
+    ``mask/train`` holds every segment, ``mask/valid`` those of a seeded ``valid_fraction`` of
+    the source demos. Returns the frame-count row (see :func:`write_dataset`).
+    """
     if not segments_out:
         raise ValueError(f"{out}: no segment of at least datasets.min_segment_frames="
                          f"{params.min_segment_frames} frames is kept")
@@ -330,6 +358,35 @@ def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np
     }
 
 
+def read_source(demo_file: str | Path, saliency_file: str | Path | None):
+    """Demo names, lengths, precise and agile masks (all False without a saliency file), and the
+    sha256 of the demo and saliency files.
+
+    The saliency file must have been computed from this very demo file (its recorded sha256 is
+    checked).
+    """
+    names = robomimic_io.list_demos(demo_file)
+    if not names:
+        raise ValueError(f"{demo_file}: no demos")
+    source_sha = sha256_of(demo_file)
+    with robomimic_io.open_file(demo_file) as f:
+        lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
+    if saliency_file is None:
+        return names, lengths_all, [np.zeros(n, dtype=bool) for n in lengths_all], \
+            [np.zeros(n, dtype=bool) for n in lengths_all], source_sha, ""
+    from tsd.saliency_file import read_masks
+
+    mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
+    if attrs.get("source_sha256") != source_sha:
+        raise ValueError(
+            f"{saliency_file} was computed from a different demo file than {demo_file} "
+            f"(source sha256 {attrs.get('source_sha256', '?')[:12]} != {source_sha[:12]}); rerun TSD"
+        )
+    if mask_names != names:
+        raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
+    return names, lengths_all, precise_all, agile_all, source_sha, sha256_of(saliency_file)
+
+
 def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, out: str | Path,
           params: BuildParams) -> dict:
     """Build dataset ``name`` of a task; return its frame-count row.
@@ -338,29 +395,12 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
     checked); full datasets (``A3``, ``B3``) need none.
     """
     spec = dataset_spec(name)
-    names = robomimic_io.list_demos(demo_file)
-    if not names:
-        raise ValueError(f"{demo_file}: no demos")
-    source_sha = sha256_of(demo_file)
-    with robomimic_io.open_file(demo_file) as f:
-        lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
-    if spec.kind == "full":
-        precise_all = agile_all = [np.zeros(n, dtype=bool) for n in lengths_all]
-        saliency_sha = ""
-    else:
-        if saliency_file is None:
-            raise ValueError(f"{name} needs a saliency file (--saliency)")
-        from tsd.saliency_file import read_masks
-
-        mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
-        if attrs.get("source_sha256") != source_sha:
-            raise ValueError(
-                f"{saliency_file} was computed from a different demo file than {demo_file} "
-                f"(source sha256 {attrs.get('source_sha256', '?')[:12]} != {source_sha[:12]}); rerun TSD"
-            )
-        if mask_names != names:
-            raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
-        saliency_sha = sha256_of(saliency_file)
+    if spec.kind == "expansion":
+        raise ValueError(f"{name} is built by `python -m tsdpipe.expansion build` (it needs the simulator)")
+    if spec.kind != "full" and saliency_file is None:
+        raise ValueError(f"{name} needs a saliency file (--saliency)")
+    names, lengths_all, precise_all, agile_all, source_sha, saliency_sha = read_source(
+        demo_file, None if spec.kind == "full" else saliency_file)
     chosen = np.arange(len(names)) if spec.subset == "B" else subset_indices(len(names), params.a_fraction, params.seed)
     pick = lambda seq: [seq[i] for i in chosen]  # noqa: E731
     keep, dropped = kept_masks(spec, pick(lengths_all), pick(precise_all), pick(agile_all), params)
@@ -370,28 +410,56 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
     return {"dataset": name, **row}
 
 
-def _cmd_build(args) -> None:
-    from tsdpipe.cli_util import write_json
+def add_params_arguments(parser) -> None:
+    """The ``--a-fraction ... --seed`` options of :class:`BuildParams` (shared with expansion)."""
+    defaults = BuildParams()
+    parser.add_argument("--a-fraction", type=float, default=defaults.a_fraction)
+    parser.add_argument("--budget-fraction", default=str(defaults.budget_fraction), help="share of frames, or null")
+    parser.add_argument("--margin", type=int, default=defaults.margin)
+    parser.add_argument("--chunk-frames", type=int, default=defaults.chunk_frames)
+    parser.add_argument("--min-segment-frames", type=int, default=defaults.min_segment_frames)
+    parser.add_argument("--valid-fraction", type=float, default=defaults.valid_fraction)
+    parser.add_argument("--seed", type=int, default=defaults.seed)
 
-    params = BuildParams(
+
+def params_from_args(args) -> BuildParams:
+    return BuildParams(
         a_fraction=args.a_fraction,
         budget_fraction=None if args.budget_fraction in ("null", "none") else float(args.budget_fraction),
         margin=args.margin, chunk_frames=args.chunk_frames, min_segment_frames=args.min_segment_frames,
         valid_fraction=args.valid_fraction, seed=args.seed,
     )
+
+
+def _cmd_build(args) -> None:
+    from tsdpipe.cli_util import write_json
+
+    from tsdpipe.validate import validate_demo_file
+
+    params = params_from_args(args)
+    validate_demo_file(args.demos, task=args.task)
     row = build(args.demos, args.saliency, args.name, args.out, params)
     row["task"] = args.task
     write_json(args.row, row)
     print(f"{args.task} {args.name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames")
 
 
-def _cmd_table(args) -> None:
-    import json
+TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "dropped_segments"]
 
+
+def _cmd_table(args) -> None:
     import pandas as pd
 
-    rows = [json.loads(Path(p).read_text()) for p in args.rows]
-    table = pd.DataFrame(rows)[["task", "dataset", "demos", "segments", "frames", "dropped_segments"]]
+    from tsdpipe.cli_util import read_json
+
+    rows = []
+    for path in args.rows:
+        row = read_json(path)
+        missing = [c for c in TABLE_COLUMNS if not isinstance(row, dict) or c not in row]
+        if missing:
+            raise ValueError(f"{path}: not a frame-count row (missing {', '.join(missing)})")
+        rows.append(row)
+    table = pd.DataFrame(rows)[TABLE_COLUMNS]
     table = sort_by_dataset(table, ["task", "dataset"])
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.csv, index=False)
@@ -413,17 +481,10 @@ def main(argv=None) -> int:
     p.add_argument("--task", required=True)
     p.add_argument("--demos", type=Path, required=True)
     p.add_argument("--saliency", type=Path, default=None)
-    p.add_argument("--name", required=True, choices=list(DATASETS))
+    p.add_argument("--name", required=True, choices=list(SLICED_DATASETS))
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--row", type=Path, required=True, help="JSON frame-count row")
-    defaults = BuildParams()
-    p.add_argument("--a-fraction", type=float, default=defaults.a_fraction)
-    p.add_argument("--budget-fraction", default=str(defaults.budget_fraction), help="share of frames, or null")
-    p.add_argument("--margin", type=int, default=defaults.margin)
-    p.add_argument("--chunk-frames", type=int, default=defaults.chunk_frames)
-    p.add_argument("--min-segment-frames", type=int, default=defaults.min_segment_frames)
-    p.add_argument("--valid-fraction", type=float, default=defaults.valid_fraction)
-    p.add_argument("--seed", type=int, default=defaults.seed)
+    add_params_arguments(p)
     p.set_defaults(run=_cmd_build)
     p = verbs.add_parser("table", help="frame-count table from build rows")
     p.add_argument("rows", nargs="+")

@@ -62,8 +62,10 @@ def _cmd_validate(args: argparse.Namespace) -> None:
 
 def _cmd_replay(args: argparse.Namespace) -> None:
     from tsdpipe.scripted import replay_check
+    from tsdpipe.validate import validate_demo_file
 
     start = time.perf_counter()
+    validate_demo_file(args.file)
     names = robomimic_io.list_demos(args.file)
     if args.n_demos:
         names = names[: args.n_demos]

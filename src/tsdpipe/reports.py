@@ -5,7 +5,7 @@ Verbs
 success   results/tables/success.csv (task, dataset, seed, episodes, successes, success_rate)
           from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``)
 summary   results/summary.md: per task, frames and success of every dataset side by side
-figures   success vs frames per task, and ablation bars (PNG and PDF)
+figures   success vs frames per task, ablation and expansion bars (PNG and PDF)
 manifest  results/manifest.json: sha256 of every artifact, the config, the code version
 
 Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
@@ -24,6 +24,7 @@ from typing import Sequence
 
 import pandas as pd
 
+from tsdpipe.cli_util import read_json
 from tsdpipe.datasets import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "episodes", "successes", "success_rate"]
@@ -33,7 +34,11 @@ def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     """One row per evaluation JSON, in task / dataset (paper order) / seed order."""
     rows = []
     for path in paths:
-        summary = json.loads(Path(path).read_text())
+        summary = read_json(path)
+        missing = [k for k in ("task", "seed", "episodes", "successes", "success_rate")
+                   if not isinstance(summary, dict) or k not in summary]
+        if missing:
+            raise ValueError(f"{path}: not an evaluation summary (missing {', '.join(missing)})")
         dataset = summary.get("tags", {}).get("dataset")
         if dataset is None:
             raise ValueError(f"{path}: evaluation has no 'dataset' tag (run evaluate with --tag dataset=NAME)")
@@ -105,7 +110,12 @@ def _cmd_figures(args: argparse.Namespace) -> None:
     frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
     pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
     figures.save(figures.success_vs_frames(pooled), args.success_vs_frames)
-    figures.save(figures.ablation_bars(pooled), args.ablations)
+    figures.save(figures.dataset_bars(pooled, figures.ABLATIONS,
+                                      "Ablations: TSD-condensed B2 without agile / without precise segments"),
+                 args.ablations)
+    figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
+                                      "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
+                 args.expansion)
 
 
 def git_version(repo: Path) -> dict:
@@ -147,11 +157,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--success", required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(run=_cmd_summary)
-    p = verbs.add_parser("figures", help="success vs frames, ablation bars")
+    p = verbs.add_parser("figures", help="success vs frames, ablation and expansion bars")
     p.add_argument("--frames", required=True)
     p.add_argument("--success", required=True)
     p.add_argument("--success-vs-frames", required=True, help="figure stem (writes .png and .pdf)")
     p.add_argument("--ablations", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--expansion", required=True, help="figure stem (writes .png and .pdf)")
     p.set_defaults(run=_cmd_figures)
     p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
     p.add_argument("files", nargs="+")

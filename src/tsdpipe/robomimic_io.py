@@ -21,7 +21,6 @@ into place only once it is complete, so a reader never sees a partial file.
 from __future__ import annotations
 
 import json
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,8 @@ from typing import Iterator, Mapping, Sequence
 
 import h5py
 import numpy as np
+
+from tsdpipe import integrity
 
 DEMO_NAME = re.compile(r"^demo_(\d+)$")
 
@@ -63,10 +64,15 @@ class Demo:
 
 
 def open_file(path: str | Path, mode: str = "r") -> h5py.File:
-    """Open an HDF5 file; a missing or non-HDF5 file is an error naming the path."""
+    """Open an HDF5 file; a missing, non-HDF5 or corrupted file is an error naming the path.
+
+    Read mode checks the file against its ``.sha256`` sidecar first (:mod:`tsdpipe.integrity`).
+    """
     path = Path(path)
     if mode == "r" and not path.is_file():
         raise FileNotFoundError(f"{path}: no such demo file")
+    if mode == "r":
+        integrity.verify(path)
     try:
         return h5py.File(path, mode)
     except OSError as err:
@@ -180,31 +186,23 @@ def write_demos(
         Default: all demos in ``train``, none in ``valid``.
     file_attrs : extra attributes of the ``data`` group (provenance).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     names = [f"demo_{i}" for i in range(len(demos))]
     if masks is None:
         masks = {"train": names, "valid": []}
-    try:
-        with h5py.File(tmp, "w") as f:
-            data = f.create_group("data")
-            for name, demo in zip(names, demos):
-                _write_demo(data.create_group(name), demo)
-            data.attrs["env_args"] = json.dumps(dict(env_args), sort_keys=True)
-            data.attrs["total"] = int(sum(d.num_samples for d in demos))
-            for key, value in (file_attrs or {}).items():
-                data.attrs[key] = value
-            mask = f.create_group("mask")
-            for key, members in masks.items():
-                unknown = set(members) - set(names)
-                if unknown:
-                    raise ValueError(f"mask {key!r} names demos not in the file: {sorted(unknown)[:5]}")
-                mask.create_dataset(key, data=np.array(list(members), dtype="S"))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with integrity.written_hdf5(path) as f:
+        data = f.create_group("data")
+        for name, demo in zip(names, demos):
+            _write_demo(data.create_group(name), demo)
+        data.attrs["env_args"] = json.dumps(dict(env_args), sort_keys=True)
+        data.attrs["total"] = int(sum(d.num_samples for d in demos))
+        for key, value in (file_attrs or {}).items():
+            data.attrs[key] = value
+        mask = f.create_group("mask")
+        for key, members in masks.items():
+            unknown = set(members) - set(names)
+            if unknown:
+                raise ValueError(f"mask {key!r} names demos not in the file: {sorted(unknown)[:5]}")
+            mask.create_dataset(key, data=np.array(list(members), dtype="S"))
 
 
 def read_mask(path: str | Path, key: str) -> list[str]:

@@ -91,7 +91,7 @@ def test_bad_input_is_a_clear_error(tmp_path, capsys):
     robomimic_io.write_demos(no_pos, demos, {"env_name": "Lift"})
     assert run_cli(tsd_main, ["detect", str(no_pos), "--out", str(tmp_path / "s.h5")]) == 2
     err = capsys.readouterr().err
-    assert "no_pos.hdf5" in err and "robot*_eef_pos" in err and "Traceback" not in err
+    assert "no_pos.hdf5" in err and "robot0_eef_pos" in err and "Traceback" not in err
     assert not (tmp_path / "s.h5").exists()
     assert run_cli(tsd_main, ["detect", str(demo_file), "--out", str(tmp_path / "s.h5"), "--set", "knn=3"]) == 2
     assert "unknown TSD parameter(s) ['knn']" in capsys.readouterr().err

@@ -41,7 +41,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from tsdpipe import download, robomimic_io, sim
+from tsdpipe import download, integrity, robomimic_io, sim
 from tsdpipe.validate import validate_demo_file
 
 
@@ -295,6 +295,7 @@ def import_robomimic(
             _renumber_demos(f)
         summary = validate_demo_file(tmp, task=task)
         os.replace(tmp, dest)
+        integrity.record(dest)
     finally:
         if tmp.exists():
             tmp.unlink()

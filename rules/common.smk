@@ -21,21 +21,27 @@ from tsdpipe.datasets import DATASETS, SLICED_DATASETS
 REPO = Path(workflow.basedir)
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
+
+
+def stop_on(problems):
+    if problems:
+        raise WorkflowError("invalid configuration:\n  " + "\n  ".join(problems))
+
+
 # Stop before any job on an unknown key or a bad value, with one line per problem; then let
-# Snakemake's validation fill the defaults.
+# Snakemake's validation fill the defaults, and check what spans sections.
 _schema = load_schema(SCHEMA)
 coerce_strings(config, _schema)
-_config_problems = config_errors(config, _schema)
-if _config_problems:
-    raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))
+stop_on(config_errors(config, _schema))
 validate(config, str(SCHEMA), set_default=True)
-_config_problems = cross_field_errors(config)
-if _config_problems:
-    raise WorkflowError("invalid configuration:\n  " + "\n  ".join(_config_problems))
+stop_on(cross_field_errors(config))
+
+# The main process of a real run (not a dry run, not a job of a cluster run).
+RUNNING = workflow.is_main_process and not workflow.output_settings.dryrun
 
 # A kernel lock per working directory: a second live run stops here, and lock files left by a
 # killed run are removed, so a rerun after SIGKILL needs no `--unlock` (tsdpipe/runlock.py).
-if workflow.is_main_process and not workflow.output_settings.dryrun:
+if RUNNING:
     try:
         for _stale in runlock.claim(os.getcwd()):
             print(f"removed a stale lock left by a killed run: {_stale}", file=sys.stderr)
@@ -60,7 +66,7 @@ def require_writable(key, folder, change):
 # Between-workflow cache (`cache: True` rules, activated with --cache by profiles/default).
 # Default location inside the repo (git-ignored); set SNAKEMAKE_OUTPUT_CACHE to share one.
 CACHE_DIR = os.environ.setdefault("SNAKEMAKE_OUTPUT_CACHE", str(REPO / ".cache" / "snakemake"))
-if workflow.is_main_process and not workflow.output_settings.dryrun:
+if RUNNING:
     require_writable("results_dir", RESULTS, "--config results_dir=<folder>")
     require_writable("figures_dir", config["figures_dir"], "--config figures_dir=<folder>")
     require_writable("SNAKEMAKE_OUTPUT_CACHE", CACHE_DIR, "export SNAKEMAKE_OUTPUT_CACHE=<folder>")

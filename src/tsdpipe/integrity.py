@@ -127,7 +127,7 @@ def check_tree(root: str | Path) -> tuple[list[Path], list[tuple[Path, str]]]:
             verify(artifact)
             good.append(artifact)
         except OSError as err:
-            bad.append((artifact, str(err).split(":", 1)[-1].split(" when ")[0].strip()))
+            bad.append((artifact, str(err)))
     return good, bad
 
 
@@ -149,7 +149,7 @@ def _check(args) -> int:
     good, bad = check_tree(args.results)
     print(f"{len(good)} artifacts match their recorded sha256; {len(bad)} do not", file=sys.stderr)
     for artifact, reason in bad:
-        print(f"corrupted: {artifact}: {reason}", file=sys.stderr)
+        print(f"corrupted: {artifact}\n  {reason}", file=sys.stderr)
         if args.repair:
             for removed in remove_with_cache_entry(artifact) + remove_with_cache_entry(sidecar(artifact)):
                 print(f"  removed {removed}", file=sys.stderr)

@@ -27,7 +27,6 @@ from policy.data import SequenceDataset, obs_keys_for
 from policy.model import DiffusionPolicy, count_parameters, policy_payload, resolve_device
 from tsdpipe import integrity, robomimic_io
 from tsdpipe.cli_util import write_json
-from tsdpipe.download import sha256_of
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"
@@ -99,7 +98,7 @@ def resumable(out_dir: str | Path, cfg: PolicyConfig, data: str | Path) -> tuple
     diff = _config_diff(checkpoint["config"], cfg.to_dict())
     if diff:
         return False, f"checkpoint config differs in {', '.join(diff)}"
-    if checkpoint.get("data_sha256") != sha256_of(data):
+    if checkpoint.get("data_sha256") != integrity.digest(data):
         return False, f"checkpoint was trained on other data than {data}"
     return True, f"resuming from step {checkpoint['step']}"
 
@@ -123,7 +122,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         diff = _config_diff(checkpoint["config"], cfg.to_dict())
         if diff:
             raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
-        if checkpoint.get("data_sha256") != sha256_of(data):
+        if checkpoint.get("data_sha256") != integrity.digest(data):
             raise ValueError(f"--resume: {ckpt_path} was trained on other data than {data}")
 
     if cfg.num_threads > 0:
@@ -167,7 +166,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         losses = list(checkpoint["losses"])
         wall_before = float(checkpoint.get("wall_s", 0.0))
 
-    data_sha256 = sha256_of(data)
+    data_sha256 = integrity.digest(data)
 
     def save_checkpoint() -> None:
         _atomic_save({

@@ -84,13 +84,13 @@ def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]
 
 def _cmd_detect(args: argparse.Namespace) -> None:
     from tsd.saliency_file import write_saliency
-    from tsdpipe.download import sha256_of
+    from tsdpipe import integrity
 
     start = time.perf_counter()
     names, hz, per_arm, _ = detect_file(args)
     seconds = time.perf_counter() - start
     write_saliency(args.out, names, per_arm, source_file=str(args.input),
-                   source_sha256=sha256_of(args.input), hz=hz)
+                   source_sha256=integrity.digest(args.input), hz=hz)
     precise = sum(int(m.sum()) for s in per_arm.values() for m in s.precise)
     agile = sum(int(m.sum()) for s in per_arm.values() for m in s.agile)
     total = sum(len(m) for s in per_arm.values() for m in s.precise)

@@ -42,8 +42,7 @@ from typing import Sequence
 import numpy as np
 from scipy import ndimage
 
-from tsdpipe import robomimic_io
-from tsdpipe.download import sha256_of
+from tsdpipe import integrity, robomimic_io
 
 
 @dataclass(frozen=True)
@@ -368,7 +367,7 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
     names = robomimic_io.list_demos(demo_file)
     if not names:
         raise ValueError(f"{demo_file}: no demos")
-    source_sha = sha256_of(demo_file)
+    source_sha = integrity.digest(demo_file)
     with robomimic_io.open_file(demo_file) as f:
         lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
     if saliency_file is None:
@@ -384,7 +383,7 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
         )
     if mask_names != names:
         raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
-    return names, lengths_all, precise_all, agile_all, source_sha, sha256_of(saliency_file)
+    return names, lengths_all, precise_all, agile_all, source_sha, integrity.digest(saliency_file)
 
 
 def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, out: str | Path,

@@ -115,6 +115,23 @@ def verify(path: str | Path) -> str | None:
     return actual
 
 
+def digest(path: str | Path) -> str:
+    """sha256 of a file's content, verified against its sidecar where it has one.
+
+    Computed once per process for an unchanged file: the stages that check an input and then
+    record its digest (provenance, resume checks) hash it once.
+    """
+    path = Path(path)
+    verified = verify(path)
+    if verified is not None:
+        return verified
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _verified:
+        _verified[key] = sha256_of(path)
+    return _verified[key]
+
+
 def check_tree(root: str | Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     """Verify every artifact with a sidecar under ``root``; return (good, [(bad, reason)])."""
     good, bad = [], []

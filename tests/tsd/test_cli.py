@@ -9,7 +9,7 @@ import tsd
 from tsd.__main__ import main as tsd_main
 from tsd.saliency_file import read_arm, read_masks
 from tsd.synthetic import make_demos
-from tsdpipe import datasets, robomimic_io
+from tsdpipe import datasets, download, robomimic_io
 from tsdpipe.cli_util import run_cli
 
 
@@ -42,7 +42,7 @@ def test_detect_writes_the_library_result_and_plots(tmp_path):
     assert names == robomimic_io.list_demos(demo_file)
     assert all(np.array_equal(a, b) for a, b in zip(precise, expected.precise))
     assert all(np.array_equal(a, b) for a, b in zip(agile, expected.agile))
-    assert attrs["source_sha256"] == datasets.sha256_of(demo_file) and float(attrs["hz"]) == 20.0
+    assert attrs["source_sha256"] == download.sha256_of(demo_file) and float(attrs["hz"]) == 20.0
     arm = read_arm(out, "robot0")
     np.testing.assert_allclose(arm["curves"]["entropy_weighted"], expected.entropy_weighted)
 

@@ -13,7 +13,7 @@ properties:
     items:
       type: string
       enum: [lift, can, square, tool_hang, transport]
-    default: [lift, can, square]
+    default: [lift, can]
   results_dir:
     description: Folder of every pipeline artifact (relative to the working directory).
     type: string

@@ -1,9 +1,8 @@
 # Default configuration: `snakemake -j2 all` (or `make all`). Every key is documented, with its
 # default, in schemas/config.schema.yaml; the run stops before any job on an unknown key or a bad value.
-# Lift and Can: the tasks whose policies learn within the CPU budget of the default run (the
-# README's "Cost" section has the measurements). Square is ready (scripted expert, every stage
-# tested), but at 2000 steps its policies succeed 0-2% of the time while it adds about an hour;
-# add it with --config 'tasks=[lift,can,square]'.
+# Lift and Can fit the CPU budget (1 h 45 min on 2 cores; README, "Cost"). Square runs too, but
+# at 2000 steps its policies succeed 0-2% of the time for about an extra hour:
+# --config 'tasks=[lift,can,square]'.
 tasks: [lift, can]
 
 demos:

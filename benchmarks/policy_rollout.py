@@ -1,8 +1,10 @@
 """Rollout throughput of the policy vs the raw environment step rate of the same task.
 
 Raw rate: one Lift env stepping random actions (no policy). Rollout: ``policy.evaluate`` with
-K lockstep envs in one worker, DDIM inference batched over them. Prints the policy time as a
-share of env time (goal <= 0.30). The policy is the default CPU config with an untrained
+K lockstep envs in one worker, DDIM inference batched over them, ``--episodes-per-env`` episodes
+per environment (environments are reused across episodes). Prints the policy time as a share of
+env time (goal <= 0.30) and the end-to-end rate (env steps over the whole wall time, set-up
+included) as a share of the raw rate (goal >= 0.75). The policy is the default CPU config with an untrained
 network (inference cost does not depend on the weights).
 
     python benchmarks/policy_rollout.py [--envs 16] [--steps 80] [--threads 1] [--set key=value]
@@ -44,6 +46,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 16])
     parser.add_argument("--steps", type=int, default=80, help="control steps per episode")
+    parser.add_argument("--episodes-per-env", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--set", action="append", default=[])
     args = parser.parse_args()
@@ -56,7 +59,8 @@ def main() -> None:
         raw = raw_env_rate(env_args, 300)
         print(json.dumps({"raw_env_steps_per_s": round(raw, 1)}))
         for k in args.envs:
-            s = evaluate(Path(tmp) / "run" / "policy.pt", data, episodes=k, seed=0, workers=1,
+            episodes = k * args.episodes_per_env
+            s = evaluate(Path(tmp) / "run" / "policy.pt", data, episodes=episodes, seed=0, workers=1,
                          envs_per_worker=k, max_steps=args.steps, device="auto")
             # evaluate sets torch threads to cpu_count per worker; restore for the next row
             torch.set_num_threads(args.threads)
@@ -67,7 +71,9 @@ def main() -> None:
                 "policy_s_per_call": round(s["policy_s"] / s["inference_calls"], 4),
                 "policy_over_env_time": round(s["policy_over_env_time"], 3),
                 "policy_time_share": round(s["policy_time_share"], 3),
-                "env_setup_s_per_episode": round(s["env_setup_s"] / k, 2),
+                "env_setup_s_per_episode": round(s["env_setup_s"] / episodes, 3),
+                "end_to_end_env_steps_per_s": round(s["env_steps"] / s["wall_s"], 1),
+                "end_to_end_over_raw": round(s["env_steps"] / s["wall_s"] / raw, 3),
             }))
 
 

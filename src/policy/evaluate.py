@@ -1,9 +1,11 @@
 """Closed-loop rollouts of a trained policy in robosuite.
 
 The task is the one the demo file's ``env_args`` describe (``sim.make_env``). Episode ``i`` of
-seed ``s`` starts from the initial state of ``sim.make_env(env_args, seed=10_000 + i + 1000*s)``
-and its first ``reset()``; the scripted demos come from other (hashed) seeds, so evaluation
-scenes are distinct from the training demos. An episode ends at the task's own success check
+evaluation seed ``s`` starts from ``sim.reset_to_seed(env, 10_000 + i + 1000*s)``: the same
+initial state for every policy evaluated with that seed, whatever its dataset or training seed,
+so comparisons between policies are paired episode by episode. The scripted demos come from
+other (hashed) seeds, so evaluation scenes are distinct from the training demos. An environment
+is built once per lockstep slot and reused for the slot's later episodes. An episode ends at the task's own success check
 (``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
 
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
@@ -28,13 +30,16 @@ from tsdpipe import robomimic_io, sim
 from tsdpipe.cli_util import write_json
 
 EVAL_SEED_BASE = 10_000
+# Episodes per evaluation seed: the initial states of seeds s and s + 1 never overlap.
+EPISODES_PER_EVAL_SEED = 1000
 # Default cap of lockstep envs per worker (memory): at 16 envs the DDIM-10 policy of the CPU
 # config took 19% of env time, at 32 13% (benchmarks/policy_rollout.py).
 MAX_DEFAULT_LOCKSTEP_ENVS = 32
 
 
 def episode_env_seed(episode: int, seed: int) -> int:
-    return EVAL_SEED_BASE + int(episode) + 1000 * int(seed)
+    """Environment seed of episode ``episode`` (0-based) of evaluation seed ``seed``."""
+    return EVAL_SEED_BASE + int(episode) + EPISODES_PER_EVAL_SEED * int(seed)
 
 
 def _obs_vector(obs: dict, keys) -> np.ndarray:
@@ -84,6 +89,7 @@ def run_episodes(job: dict) -> dict:
 
     pending = deque(job["episodes"])
     slots: list[_Slot] = []
+    idle_envs: list = []  # environments of finished episodes, reused by the next ones
     results, notes = [], []
     t_policy = t_env = t_setup = 0.0
     env_steps = inference_calls = 0
@@ -97,8 +103,8 @@ def run_episodes(job: dict) -> dict:
             env = None
             if record:
                 try:
-                    env = sim.make_env(env_args, seed=seed, render=True)
-                    raw = env.reset()
+                    env = sim.make_env(env_args, render=True)
+                    raw = sim.reset_to_seed(env, seed)
                     _render(env, 8)
                 except Exception as err:  # noqa: BLE001 - no GL backend: record without video
                     notes.append(f"episode {ep}: no video ({type(err).__name__}: {str(err)[:120]})")
@@ -107,8 +113,8 @@ def run_episodes(job: dict) -> dict:
                         env.close()
                     env = None
             if env is None:
-                env = sim.make_env(env_args, seed=seed)
-                raw = env.reset()
+                env = idle_envs.pop() if idle_envs else sim.make_env(env_args)
+                raw = sim.reset_to_seed(env, seed)
             slot = _Slot(ep, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), cfg.n_obs_steps, record)
             slot.noise = torch.Generator(device=policy.device).manual_seed(seed)
             if slot.frames is not None:
@@ -139,7 +145,10 @@ def run_episodes(job: dict) -> dict:
             if not slot.done:
                 still.append(slot)
                 continue
-            slot.env.close()
+            if slot.frames is None:
+                idle_envs.append(slot.env)
+            else:
+                slot.env.close()
             entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success,
                      "steps": slot.steps}
             if slot.frames and video_dir is not None:
@@ -155,6 +164,8 @@ def run_episodes(job: dict) -> dict:
         t_setup += t1 - t0
         t_policy += t2 - t1
         t_env += (t3 - t2) + (time.perf_counter() - t3)
+    for env in idle_envs:
+        env.close()
     return {"results": results, "notes": notes, "policy_s": t_policy, "env_s": t_env, "setup_s": t_setup,
             "env_steps": env_steps, "inference_calls": inference_calls,
             "wall_s": time.perf_counter() - t_start}
@@ -174,8 +185,8 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     """
     from policy.model import load_policy
 
-    if episodes < 1:
-        raise ValueError("--episodes must be >= 1")
+    if not 1 <= episodes <= EPISODES_PER_EVAL_SEED:
+        raise ValueError(f"--episodes must be in [1, {EPISODES_PER_EVAL_SEED}], got {episodes}")
     if workers < 1:
         raise ValueError("--workers must be >= 1")
     env_args = robomimic_io.read_env_args(data)

@@ -30,6 +30,11 @@ class TaskSpec:
     robots : robot models, one per arm.
     max_steps : rollout horizon in control steps (20 Hz).
     env_configuration : robosuite arm configuration for two-arm tasks.
+    model_from_seed : the scene's MJCF itself is drawn from the seed (Lift samples its cube's
+        size when the model is built), not only object placements and joint noise; an
+        environment reused for another episode must then rebuild its model (a hard reset, about
+        0.6 s) instead of a soft reset (a few ms). Can and Square are checked not to
+        (tests/test_sim.py); the two unchecked tasks are assumed to.
     """
 
     name: str
@@ -37,6 +42,7 @@ class TaskSpec:
     robots: tuple[str, ...]
     max_steps: int
     env_configuration: str | None = None
+    model_from_seed: bool = True
 
     @property
     def action_dim(self) -> int:
@@ -51,8 +57,8 @@ class TaskSpec:
 
 TASKS: dict[str, TaskSpec] = {
     "lift": TaskSpec("lift", "Lift", ("Panda",), 400),
-    "can": TaskSpec("can", "PickPlaceCan", ("Panda",), 400),
-    "square": TaskSpec("square", "NutAssemblySquare", ("Panda",), 400),
+    "can": TaskSpec("can", "PickPlaceCan", ("Panda",), 400, model_from_seed=False),
+    "square": TaskSpec("square", "NutAssemblySquare", ("Panda",), 400, model_from_seed=False),
     "tool_hang": TaskSpec("tool_hang", "ToolHang", ("Panda",), 700),
     "transport": TaskSpec("transport", "TwoArmTransport", ("Panda", "Panda"), 700, "opposed"),
 }
@@ -150,6 +156,20 @@ def make_env(env_args: dict, *, seed: int | None = None, render: bool = False):
     if render:
         kwargs.update(has_offscreen_renderer=True, use_camera_obs=False)
     return robosuite.make(env_args["env_name"], seed=seed, **kwargs)
+
+
+def reset_to_seed(env, seed: int) -> dict:
+    """Reset ``env`` to the initial state that ``seed`` defines; return robosuite's observation.
+
+    The environment's random generator (shared with its placement samplers) is set to
+    ``numpy.random.default_rng(seed)``'s state, then the environment resets: softly (the
+    simulator only) when the task's model does not depend on the seed, else with a rebuilt
+    model. The state depends on ``seed`` alone, not on the environment's past episodes, so one
+    environment serves many episodes without the cost of ``make_env``.
+    """
+    env.rng.bit_generator.state = np.random.default_rng(int(seed)).bit_generator.state
+    env.hard_reset = ENV_TO_TASK[type(env).__name__].model_from_seed
+    return env.reset()
 
 
 def low_dim_obs(raw: dict) -> dict[str, np.ndarray]:

@@ -108,7 +108,7 @@ def log_path(*parts):
 
 
 TSD_FIGURES = ("trajectories", "entropy", "centripetal")
-RESULT_FIGURES = ("success_vs_frames", "ablations", "expansion")
+RESULT_FIGURES = ("success_vs_frames", "ablations", "expansion", "comparisons")
 DATASET_NAMES = config["datasets"]["names"]
 FULL_DATASETS = ("A3", "B3")
 # Built together by rule expansion_datasets (simulator re-recordings); the rest by rule dataset.
@@ -168,18 +168,39 @@ def dataset_targets():
 
 
 POLICY = config["policy"]
-SEEDS = POLICY["seeds"]
 
 
-def policy_options():
-    """`--set key=value` options of `python -m policy train` from the policy section."""
-    return " ".join(set_options(POLICY["params"]))
+def policy_seeds(name):
+    """Training seeds of dataset ``name``."""
+    return POLICY["seeds_by_dataset"].get(name, POLICY["seeds"])
+
+
+def task_policy(task):
+    """policy.tasks.<task>, or an empty section."""
+    return POLICY["tasks"].get(task, {})
+
+
+def policy_options(task):
+    """`--set key=value` options of `python -m policy train`: policy.params, then the task's."""
+    return " ".join(set_options({**POLICY["params"], **task_policy(task).get("params", {})}))
+
+
+def eval_episodes(task):
+    return task_policy(task).get("episodes", POLICY["episodes"])
+
+
+def eval_targets():
+    """Every evaluation JSON: per task, dataset and that dataset's training seeds."""
+    return [
+        result(task, "eval", name, f"seed{seed}.json")
+        for task in TASKS
+        for name in DATASET_NAMES
+        for seed in policy_seeds(name)
+    ]
 
 
 def policy_targets():
-    return expand(
-        result("{task}", "eval", "{name}", "seed{seed}.json"), task=TASKS, name=DATASET_NAMES, seed=SEEDS
-    ) + [result("tables", "success.csv")]
+    return eval_targets() + [result("tables", "success.csv"), result("tables", "comparisons.csv")]
 
 
 def report_targets():

@@ -18,7 +18,7 @@ rule train_policy:
     params:
         key="{task}/{name}/{seed}",  # the cache key hashes params, not wildcards
         seed="{seed}",
-        options=policy_options(),
+        options=lambda wildcards: policy_options(wildcards.task),
         out_dir=lambda wildcards, output: os.path.dirname(output.policy),
         code=POLICY_CODE,
     log:
@@ -36,7 +36,10 @@ rule train_policy:
 
 
 rule evaluate_policy:
-    """Per-episode outcomes of robosuite rollouts from seeded initial states unseen in training."""
+    """Per-episode outcomes of robosuite rollouts from seeded initial states unseen in training.
+
+    Every policy of a task starts episode i from the same state (policy.eval_seed): paired.
+    """
     input:
         policy=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt"),
         data=result("{task}", "datasets", "{name}.hdf5"),
@@ -44,9 +47,9 @@ rule evaluate_policy:
         result("{task}", "eval", "{name}", "seed{seed}.json"),
     params:
         key="{task}/{name}/{seed}",
-        seed="{seed}",
+        eval_seed=POLICY["eval_seed"],
         name="{name}",
-        episodes=POLICY["episodes"],
+        episodes=lambda wildcards: eval_episodes(wildcards.task),
         workers=POLICY["eval_workers"],
         code=POLICY_CODE,
     log:
@@ -60,14 +63,14 @@ rule evaluate_policy:
         runtime=60,
     shell:
         "python -m policy evaluate --policy {input.policy} --data {input.data} --episodes {params.episodes}"
-        " --seed {params.seed} --workers {params.workers} --tag dataset={params.name}"
+        " --seed {params.eval_seed} --workers {params.workers} --tag dataset={params.name}"
         " --out {output} 2> {log}"
 
 
 rule success_table:
-    """results/tables/success.csv: task, dataset, seed, episodes, successes, success_rate."""
+    """results/tables/success.csv: task, dataset, seed, eval_seed, episodes, successes, success_rate."""
     input:
-        expand(result("{task}", "eval", "{name}", "seed{seed}.json"), task=TASKS, name=DATASET_NAMES, seed=SEEDS),
+        eval_targets(),
     output:
         report(result("tables", "success.csv"), caption="../report/success.rst", category="Tables"),
     log:
@@ -76,3 +79,17 @@ rule success_table:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports success {input} --csv {output} 2> {log}"
+
+
+rule comparisons:
+    """results/tables/comparisons.csv: paired differences of pooled success between datasets."""
+    input:
+        eval_targets(),
+    output:
+        report(result("tables", "comparisons.csv"), caption="../report/comparisons.rst", category="Tables"),
+    log:
+        log_path("comparisons.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports comparisons {input} --csv {output} 2> {log}"

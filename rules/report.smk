@@ -6,6 +6,7 @@ rule summary:
     input:
         frames=result("tables", "frames.csv"),
         success=result("tables", "success.csv"),
+        comparisons=result("tables", "comparisons.csv"),
     output:
         report(result("summary.md"), caption="../report/summary.rst", category="Tables"),
     log:
@@ -14,34 +15,41 @@ rule summary:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports summary --frames {input.frames} --success {input.success}"
-        " --out {output} 2> {log}"
+        " --comparisons {input.comparisons} --out {output} 2> {log}"
 
 
 rule result_figures:
-    """Success vs frames per task, the ablation bars and the expansion bars."""
+    """Success vs frames per task, the ablation and expansion bars, the comparisons' forest plot."""
     input:
         frames=result("tables", "frames.csv"),
         success=result("tables", "success.csv"),
+        comparisons=result("tables", "comparisons.csv"),
     output:
-        report(
+        success_vs_frames=report(
             multiext(figure("success_vs_frames"), ".png", ".pdf"),
             caption="../report/success_vs_frames.rst",
             category="Results",
         ),
-        report(multiext(figure("ablations"), ".png", ".pdf"), caption="../report/ablations.rst", category="Results"),
-        report(multiext(figure("expansion"), ".png", ".pdf"), caption="../report/expansion.rst", category="Results"),
+        ablations=report(
+            multiext(figure("ablations"), ".png", ".pdf"), caption="../report/ablations.rst", category="Results"
+        ),
+        expansion=report(
+            multiext(figure("expansion"), ".png", ".pdf"), caption="../report/expansion.rst", category="Results"
+        ),
+        comparisons=report(
+            multiext(figure("comparisons"), ".png", ".pdf"), caption="../report/forest.rst", category="Results"
+        ),
     params:
-        success_vs_frames=lambda wildcards, output: output[0].removesuffix(".png"),
-        ablations=lambda wildcards, output: output[2].removesuffix(".png"),
-        expansion=lambda wildcards, output: output[4].removesuffix(".png"),
+        stem=lambda wildcards, output: {name: output[name][0].removesuffix(".png") for name in RESULT_FIGURES},
     log:
         log_path("result_figures.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports figures --frames {input.frames} --success {input.success}"
-        " --success-vs-frames {params.success_vs_frames} --ablations {params.ablations}"
-        " --expansion {params.expansion} 2> {log}"
+        " --comparisons {input.comparisons} --success-vs-frames {params.stem[success_vs_frames]}"
+        " --ablations {params.stem[ablations]} --expansion {params.stem[expansion]}"
+        " --forest {params.stem[comparisons]} 2> {log}"
 
 
 rule manifest:

@@ -164,12 +164,33 @@ properties:
     default: {}
     properties:
       seeds:
-        description: Training seeds per (task, dataset); each is also the evaluation seed.
+        description: Training seeds of every (task, dataset) that seeds_by_dataset does not name.
         type: array
         minItems: 1
         uniqueItems: true
         items: {type: integer, minimum: 0}
         default: [0]
+      seeds_by_dataset:
+        description: >
+          Training seeds of the datasets named here, in place of `seeds` (e.g. {B3: [0, 1, 2]}):
+          several seeds where the comparisons need them, one elsewhere.
+        type: object
+        propertyNames: {$ref: "#/properties/datasets/properties/names/items"}
+        additionalProperties:
+          type: array
+          minItems: 1
+          uniqueItems: true
+          items: {type: integer, minimum: 0}
+        default: {}
+      eval_seed:
+        description: >
+          Evaluation seed: episode i of every policy starts from the initial state of environment
+          seed 10000 + i + 1000 * eval_seed, whatever its dataset and training seed, so that
+          comparisons are paired episode by episode. 1000 is the recipe study's
+          (benchmarks/recipe_study.py): recipes are chosen on it, never on the tables' seed.
+        type: integer
+        minimum: 0
+        default: 0
       params:
         description: "PolicyConfig fields to override (src/policy/config.py), e.g. {train_steps: 1500} or {preset: paper}."
         type: object
@@ -178,7 +199,28 @@ properties:
         description: Evaluation episodes per (task, dataset, seed).
         type: integer
         minimum: 1
+        maximum: 1000
         default: 50
+      tasks:
+        description: >
+          Per-task settings: `params` are merged over policy.params for that task's trainings
+          (e.g. {can: {params: {train_steps: 8000}}}), `episodes` replaces policy.episodes.
+        type: object
+        propertyNames: {$ref: "#/properties/tasks/items"}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            params:
+              description: PolicyConfig fields for this task, over policy.params.
+              type: object
+              default: {}
+            episodes:
+              description: Evaluation episodes per (dataset, seed) of this task.
+              type: integer
+              minimum: 1
+              maximum: 1000
+        default: {}
       eval_workers:
         description: Worker processes of one evaluation (episodes are split over them; part of the result's identity).
         type: integer

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import yaml
 
 from pipeline_helpers import REPO
@@ -81,3 +83,21 @@ def test_the_default_profile_caches_exactly_the_rules_marked_cache():
         marked |= {name for name, body in zip(blocks[1::2], blocks[2::2]) if re.search(r"^\s+cache: True", body, re.M)}
     profile = yaml.safe_load((REPO / "profiles" / "default" / "config.yaml").read_text())
     assert marked and set(profile["cache"]) == marked
+
+
+def test_per_task_settings_and_per_dataset_seeds_reach_the_commands(tmp_path, snakemake_run):
+    policy = ("{seeds_by_dataset: {B2: [0, 1, 2]}, eval_seed: 4,"
+              " tasks: {lift: {params: {train_steps: 7}, episodes: '3'}}}")
+    proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
+                         "--config", f"policy={policy}")
+    lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
+    trains = [line for line in lines if line.startswith("python -m policy train")]
+    evals = [line for line in lines if line.startswith("python -m policy evaluate")]
+    b2 = sorted(line.split("--set seed=")[1].split()[0] for line in trains if "/B2/" in line)
+    assert b2 == ["0", "1", "2"]
+    assert sum("/B1/" in line for line in trains) == 1  # datasets not named keep policy.seeds
+    # --config delivers nested values as strings; the policy CLI coerces them to PolicyConfig's types
+    assert trains and all(re.search(r"train_steps=\"?7\"?'? ", line) for line in trains)
+    # every policy, whatever its training seed, runs the same episodes: paired comparisons
+    assert evals and all("--episodes 3 --seed 4 " in line for line in evals)
+    assert any("tsdpipe.reports comparisons" in line for line in lines)

@@ -22,8 +22,9 @@ def test_success_rows_summary_and_pooling(tmp_path):
     paths = []
     for dataset, seed, k in (("B2", 0, 9), ("B3", 0, 8), ("B2", 1, 7)):
         path = tmp_path / f"{dataset}_{seed}.json"
-        path.write_text(json.dumps({"task": "lift", "seed": seed, "episodes": 10, "successes": k,
-                                    "success_rate": k / 10, "tags": {"dataset": dataset}}))
+        path.write_text(json.dumps({"task": "lift", "train_seed": seed, "eval_seed": 0, "episodes": 10,
+                                    "successes": k, "success_rate": k / 10, "per_episode": [],
+                                    "tags": {"dataset": dataset}}))
         paths.append(path)
     table = reports.success_rows(paths)
     assert list(table.columns) == reports.SUCCESS_COLUMNS
@@ -35,6 +36,7 @@ def test_success_rows_summary_and_pooling(tmp_path):
     assert "| | B2 | B3 |" in text and "| frames | 600 | 1000 |" in text and "80.0% [" in text
 
     untagged = tmp_path / "untagged.json"
-    untagged.write_text(json.dumps({"task": "lift", "seed": 0, "episodes": 1, "successes": 0, "success_rate": 0}))
+    untagged.write_text(json.dumps({"task": "lift", "train_seed": 0, "eval_seed": 0, "episodes": 1,
+                                    "successes": 0, "success_rate": 0, "per_episode": []}))
     with pytest.raises(ValueError, match="untagged.json.*dataset"):
         reports.success_rows([untagged])

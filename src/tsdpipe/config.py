@@ -60,8 +60,10 @@ def coerce_strings(config, schema: dict):
     types = schema.get("type", [])
     types = [types] if isinstance(types, str) else list(types)
     if isinstance(config, dict):
-        for key, sub in schema.get("properties", {}).items():
-            if key in config:
+        properties, others = schema.get("properties", {}), schema.get("additionalProperties")
+        for key in config:
+            sub = properties.get(key, others if isinstance(others, dict) else None)
+            if sub is not None:
                 config[key] = coerce_strings(config[key], sub)
         return config
     if isinstance(config, list) and "items" in schema:

@@ -80,3 +80,33 @@ def dataset_bars(pooled: pd.DataFrame, names, title: str):
     fig.tight_layout()
     return fig
 
+
+
+def comparison_forest(comparisons: pd.DataFrame):
+    """Paired differences (percentage points, 95% interval) per comparison, one panel per task.
+
+    ``comparisons`` is the table of :func:`tsdpipe.comparisons.comparison_table`; a point is
+    filled where the interval excludes 0 (resolved) and hollow where it does not.
+    """
+    tasks = sorted(comparisons["task"].unique()) or ["(no comparisons)"]
+    labels = list(dict.fromkeys(f"{a} − {b}" for a, b in zip(comparisons["dataset_a"], comparisons["dataset_b"])))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.6 * len(tasks), 0.45 * max(3, len(labels)) + 1.4),
+                             squeeze=False, sharey=True)
+    for ax, task in zip(axes[0], tasks):
+        rows = comparisons[comparisons["task"] == task]
+        for _, row in rows.iterrows():
+            y = labels.index(f"{row['dataset_a']} − {row['dataset_b']}")
+            colour = DATASET_STYLE.get(row["dataset_a"], ("gray", "o"))[0]
+            ax.errorbar(100 * row["diff"], y, xerr=[[100 * (row["diff"] - row["ci_low"])],
+                                                    [100 * (row["ci_high"] - row["diff"])]],
+                        fmt="o", color=colour, mfc=colour if row["resolved"] else "white", capsize=3, ms=7)
+        ax.axvline(0, color="black", lw=0.8)
+        ax.set_yticks(range(len(labels)), labels)
+        ax.set_ylim(len(labels) - 0.5, -0.5)
+        ax.set_xlabel("difference in success (percentage points)")
+        ax.set_title(task)
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle("Paired comparisons, a − b (95% bootstrap intervals over seeds and episodes; filled = excludes 0)",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig

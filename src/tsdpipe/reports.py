@@ -2,8 +2,11 @@
 
 Verbs
 -----
-success   results/tables/success.csv (task, dataset, seed, episodes, successes, success_rate)
-          from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``)
+success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, successes,
+          success_rate) from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``);
+          ``seed`` is the training seed
+comparisons  results/tables/comparisons.csv: paired differences between datasets
+          (:mod:`tsdpipe.comparisons`)
 summary   results/summary.md: per task, frames and success of every dataset side by side
 figures   success vs frames per task, ablation and expansion bars (PNG and PDF)
 manifest  results/manifest.json: sha256 of every artifact, the config, the code version
@@ -25,28 +28,47 @@ from typing import Sequence
 import pandas as pd
 
 from tsdpipe.cli_util import read_json
+from tsdpipe.comparisons import comparison_table, sentence
 from tsdpipe.datasets import DATASETS, sort_by_dataset
 
-SUCCESS_COLUMNS = ["task", "dataset", "seed", "episodes", "successes", "success_rate"]
+SUCCESS_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
+EVAL_KEYS = ("task", "train_seed", "eval_seed", "episodes", "successes", "success_rate", "per_episode")
+
+
+def read_evaluation(path: str | Path) -> dict:
+    """An evaluation JSON of ``python -m policy evaluate --tag dataset=NAME``, checked."""
+    summary = read_json(path)
+    missing = [k for k in EVAL_KEYS if not isinstance(summary, dict) or k not in summary]
+    if missing:
+        raise ValueError(f"{path}: not an evaluation summary (missing {', '.join(missing)})")
+    if summary.get("tags", {}).get("dataset") is None:
+        raise ValueError(f"{path}: evaluation has no 'dataset' tag (run evaluate with --tag dataset=NAME)")
+    return summary
 
 
 def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     """One row per evaluation JSON, in task / dataset (paper order) / seed order."""
     rows = []
     for path in paths:
-        summary = read_json(path)
-        missing = [k for k in ("task", "seed", "episodes", "successes", "success_rate")
-                   if not isinstance(summary, dict) or k not in summary]
-        if missing:
-            raise ValueError(f"{path}: not an evaluation summary (missing {', '.join(missing)})")
-        dataset = summary.get("tags", {}).get("dataset")
-        if dataset is None:
-            raise ValueError(f"{path}: evaluation has no 'dataset' tag (run evaluate with --tag dataset=NAME)")
-        rows.append({"task": summary["task"], "dataset": dataset, "seed": int(summary["seed"]),
+        summary = read_evaluation(path)
+        rows.append({"task": summary["task"], "dataset": summary["tags"]["dataset"],
+                     "seed": int(summary["train_seed"]), "eval_seed": int(summary["eval_seed"]),
                      "episodes": int(summary["episodes"]), "successes": int(summary["successes"]),
                      "success_rate": float(summary["success_rate"])})
     table = pd.DataFrame(rows, columns=SUCCESS_COLUMNS)
     return sort_by_dataset(table, ["task", "dataset", "seed"]).reset_index(drop=True)
+
+
+def episode_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
+    """One row per evaluation episode: task, dataset, seed (training), eval_seed, episode, success."""
+    rows = []
+    for path in paths:
+        summary = read_evaluation(path)
+        for entry in summary["per_episode"]:
+            rows.append({"task": summary["task"], "dataset": summary["tags"]["dataset"],
+                         "seed": int(summary["train_seed"]), "eval_seed": int(summary["eval_seed"]),
+                         "episode": int(entry["episode"]), "success": bool(entry["success"])})
+    return pd.DataFrame(rows, columns=["task", "dataset", "seed", "eval_seed", "episode", "success"])
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -74,8 +96,8 @@ def pooled_success(success: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame) -> str:
-    """The paper-shaped summary: one table per task, datasets side by side."""
+def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: pd.DataFrame | None = None) -> str:
+    """The paper-shaped summary: one table per task, datasets side by side, then its comparisons."""
     pooled = pooled_success(success)
     lines = ["# Summary", "",
              "Frames = (observation, action) samples of the dataset. Success = pooled rate over all",
@@ -95,11 +117,17 @@ def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame) -> str:
             else:
                 cells.append("–")
         lines += ["| success | " + " | ".join(cells) + " |", ""]
+        if comparisons is not None and (comparisons["task"] == task).any():
+            lines += ["Paired comparisons (difference of pooled success, 95% hierarchical-bootstrap interval "
+                      "over seeds and shared episodes; `tables/comparisons.csv`):", ""]
+            lines += [f"- {sentence(row)}" for _, row in comparisons[comparisons["task"] == task].iterrows()]
+            lines.append("")
     return "\n".join(lines)
 
 
 def _cmd_summary(args: argparse.Namespace) -> None:
-    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success))
+    comparisons = pd.read_csv(args.comparisons) if args.comparisons else None
+    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(text)
 
@@ -116,6 +144,7 @@ def _cmd_figures(args: argparse.Namespace) -> None:
     figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
                                       "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
                  args.expansion)
+    figures.save(figures.comparison_forest(pd.read_csv(args.comparisons)), args.forest)
 
 
 def git_version(repo: Path) -> dict:
@@ -138,6 +167,12 @@ def _cmd_manifest(args: argparse.Namespace) -> None:
     write_json(args.out, {"code": git_version(Path(args.repo)), "config": config, "artifacts": artifacts})
 
 
+def _cmd_comparisons(args: argparse.Namespace) -> None:
+    table = comparison_table(episode_rows(args.evals))
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+
+
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
@@ -152,9 +187,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("evals", nargs="+")
     p.add_argument("--csv", required=True)
     p.set_defaults(run=_cmd_success)
+    p = verbs.add_parser("comparisons", help="paired dataset differences from evaluation JSONs")
+    p.add_argument("evals", nargs="+")
+    p.add_argument("--csv", required=True)
+    p.set_defaults(run=_cmd_comparisons)
     p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
     p.add_argument("--frames", required=True)
     p.add_argument("--success", required=True)
+    p.add_argument("--comparisons", default=None, help="comparisons.csv (adds a sentence per comparison)")
     p.add_argument("--out", required=True)
     p.set_defaults(run=_cmd_summary)
     p = verbs.add_parser("figures", help="success vs frames, ablation and expansion bars")
@@ -163,6 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--success-vs-frames", required=True, help="figure stem (writes .png and .pdf)")
     p.add_argument("--ablations", required=True, help="figure stem (writes .png and .pdf)")
     p.add_argument("--expansion", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--comparisons", required=True, help="comparisons.csv for the forest plot")
+    p.add_argument("--forest", required=True, help="figure stem of the comparisons' forest plot")
     p.set_defaults(run=_cmd_figures)
     p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
     p.add_argument("files", nargs="+")

@@ -1,0 +1,130 @@
+"""Paired differences of success rate between datasets, with intervals over seeds and episodes.
+
+The question of the paper is a comparison ("condensed B2 is as good as full B3 and better than
+random B1"), so the tables report differences with their uncertainty, not only rates side by
+side. Every policy of a task is evaluated on the same initial states (episode ``i`` of the
+evaluation seed), so two datasets' outcomes on episode ``i`` are paired: a hard initial state is
+hard for both, and the difference is measured more precisely than two separate rates allow.
+
+Method: a two-level (hierarchical) bootstrap of the pooled-rate difference. One replicate draws
+the training seeds of each dataset with replacement (independently: seeds of two datasets are
+separate trainings), and the evaluation episodes with replacement, the same episode draw for both
+datasets (the pairing); the replicate's difference is that of the two pooled rates over the drawn
+seeds and episodes. The 95% interval is the 2.5 and 97.5 percentiles of 10 000 replicates from a
+fixed generator (the same table gives the same interval). Seed variation is covered only where a
+dataset has several seeds: with one seed on both sides the ``method`` column says so and the
+interval covers episode sampling alone. With three seeds the seed level is resampled from three
+values, which understates a large between-seed spread. Coverage of the true difference, measured
+on simulated experiments (3 seeds x 150 shared episodes, logistic success with per-seed offsets
+of standard deviation 0.15 / 0.5 / 1.0 logits, 300 experiments each): 98-100% / 93% / 87% for the
+nominal 95%; tests/test_comparisons.py checks the first case.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+# (a, b) pairs reported as a - b, in the order of the paper's questions.
+COMPARISONS: tuple[tuple[str, str], ...] = (
+    ("B2", "B3"), ("B2", "B1"), ("A2", "A3"), ("A2", "A1"),
+    ("B2_no_agile", "B2"), ("B2_no_precise", "B2"), ("A3_expand_salient", "A3_expand_full"),
+)
+COLUMNS = ["task", "dataset_a", "dataset_b", "seeds", "episodes", "rate_a", "rate_b", "diff",
+           "ci_low", "ci_high", "resolved", "method"]
+N_BOOTSTRAP = 10_000
+BOOTSTRAP_SEED = 0
+
+
+def outcome_matrix(episodes: pd.DataFrame) -> np.ndarray:
+    """(seeds, episodes) 0/1 outcomes of one (task, dataset), episodes in index order.
+
+    ``episodes`` has columns ``seed``, ``episode``, ``success``; every seed must have run the
+    same episodes (ValueError otherwise).
+    """
+    table = episodes.pivot(index="seed", columns="episode", values="success")
+    if table.isna().any().any():
+        raise ValueError("seeds of one dataset were evaluated on different episodes")
+    return table.to_numpy(dtype=float)
+
+
+def paired_bootstrap(a: np.ndarray, b: np.ndarray, n_bootstrap: int = N_BOOTSTRAP,
+                     seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """Difference of pooled success rates ``a - b`` and its 95% hierarchical-bootstrap interval.
+
+    Parameters
+    ----------
+    a, b : (seeds, episodes) 0/1 outcomes; column ``j`` of both is the same initial state.
+    n_bootstrap : replicates.
+    seed : seed of the replicate draws.
+
+    Returns
+    -------
+    (diff, low, high) as fractions (multiply by 100 for percentage points).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:
+        raise ValueError(f"outcomes must be (seeds, episodes) over the same episodes, got {a.shape} and {b.shape}")
+    rng = np.random.default_rng(seed)
+    n_episodes = a.shape[1]
+    # episode multiplicities of each replicate (shared by a and b: the pairing)
+    weights = rng.multinomial(n_episodes, np.full(n_episodes, 1.0 / n_episodes), size=n_bootstrap)
+    diffs = _pooled(a, weights, rng) - _pooled(b, weights, rng)
+    low, high = np.percentile(diffs, [2.5, 97.5])
+    return float(a.mean() - b.mean()), float(low), float(high)
+
+
+def _pooled(outcomes: np.ndarray, weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Pooled rate per replicate over seeds drawn with replacement and weighted episodes."""
+    n_seeds, n_episodes = outcomes.shape
+    per_seed = weights @ outcomes.T / n_episodes  # (replicates, seeds)
+    drawn = rng.integers(0, n_seeds, size=(len(weights), n_seeds))
+    return np.take_along_axis(per_seed, drawn, axis=1).mean(axis=1)
+
+
+def method_name(seeds_a: int, seeds_b: int) -> str:
+    if seeds_a > 1 or seeds_b > 1:
+        return "paired hierarchical bootstrap (seeds, then shared episodes)"
+    return "paired bootstrap over shared episodes (one seed each: seed variation not covered)"
+
+
+def comparison_table(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS) -> pd.DataFrame:
+    """One row per (task, pair) whose two datasets are both in ``episodes``.
+
+    ``episodes`` has columns ``task, dataset, seed, eval_seed, episode, success``. Both
+    datasets of a pair must have been evaluated on the same evaluation seed and episodes
+    (ValueError naming them otherwise).
+    """
+    rows = []
+    for task in sorted(episodes["task"].unique()):
+        of_task = episodes[episodes["task"] == task]
+        present = set(of_task["dataset"])
+        for name_a, name_b in pairs:
+            if name_a not in present or name_b not in present:
+                continue
+            side_a, side_b = (of_task[of_task["dataset"] == n] for n in (name_a, name_b))
+            same = (set(side_a["eval_seed"]) == set(side_b["eval_seed"])
+                    and set(side_a["episode"]) == set(side_b["episode"]) and side_a["eval_seed"].nunique() == 1)
+            if not same:
+                raise ValueError(f"{task}: {name_a} and {name_b} were not evaluated on the same evaluation "
+                                 f"seed and episodes, so they cannot be compared episode by episode")
+            a, b = outcome_matrix(side_a), outcome_matrix(side_b)
+            diff, low, high = paired_bootstrap(a, b)
+            rows.append({"task": task, "dataset_a": name_a, "dataset_b": name_b,
+                         "seeds": f"{a.shape[0]}/{b.shape[0]}", "episodes": a.shape[1],
+                         "rate_a": a.mean(), "rate_b": b.mean(), "diff": diff, "ci_low": low, "ci_high": high,
+                         "resolved": bool(low > 0 or high < 0), "method": method_name(a.shape[0], b.shape[0])})
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def sentence(row) -> str:
+    """One line of the summary on one comparison."""
+    pp = lambda x: f"{100 * x:+.1f}"  # noqa: E731
+    head = (f"{row.dataset_a} − {row.dataset_b}: {pp(row['diff'])} pp, 95% interval [{pp(row.ci_low)}, "
+            f"{pp(row.ci_high)}] (seeds {row.seeds}, {row.episodes} shared episodes)")
+    if not row.resolved:
+        return f"{head}: not resolved, the interval contains 0."
+    better, worse = (row.dataset_a, row.dataset_b) if row["diff"] > 0 else (row.dataset_b, row.dataset_a)
+    return f"{head}: resolved, {better} succeeds more often than {worse}."

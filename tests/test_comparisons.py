@@ -1,0 +1,98 @@
+"""Paired comparisons: the bootstrap uses the pairing and the seeds, and covers the truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tsdpipe import comparisons, reports
+
+
+def test_identical_outcomes():
+    a = np.random.default_rng(0).random((3, 40)) < 0.7
+    same_seeds = np.tile(a[:1], (3, 1))
+    assert comparisons.paired_bootstrap(same_seeds, same_seeds) == (0.0, 0.0, 0.0)
+    # seeds that differ are drawn independently for the two datasets: an interval around 0
+    diff, low, high = comparisons.paired_bootstrap(a, a.copy())
+    assert diff == 0.0 and low < 0 < high
+
+
+def test_pairing_narrows_the_interval():
+    rng = np.random.default_rng(1)
+    hard = rng.random(200) < 0.4  # initial states that defeat both policies
+    a = np.tile(~hard, (3, 1))
+    b = a.copy()
+    b[:, rng.choice(np.flatnonzero(~hard), 10, replace=False)] = False  # b fails 10 more states
+    diff, low, high = comparisons.paired_bootstrap(a, b)
+    assert diff == pytest.approx(10 / 200)
+    assert low > 0  # resolved: b fails a subset of a's states
+    unpaired = comparisons.paired_bootstrap(a, b[:, rng.permutation(200)])
+    assert (high - low) < 0.5 * (unpaired[2] - unpaired[1])
+
+
+def test_seed_spread_widens_the_interval():
+    rng = np.random.default_rng(2)
+    b = rng.random((3, 150)) < 0.6
+    steady = rng.random((3, 150)) < 0.7
+    spread = np.vstack([rng.random(150) < p for p in (0.5, 0.7, 0.9)])
+    w_steady = np.subtract(*comparisons.paired_bootstrap(steady, b)[2:0:-1])
+    w_spread = np.subtract(*comparisons.paired_bootstrap(spread, b)[2:0:-1])
+    assert w_spread > 1.3 * w_steady
+
+
+def test_interval_covers_the_true_difference():
+    """Simulated experiments: 3 seeds x 150 shared episodes, seed effects and episode difficulty."""
+    rng = np.random.default_rng(3)
+    hits, trials = 0, 300
+    for _ in range(trials):
+        difficulty = rng.normal(0, 1.0, 150)  # shared by both datasets: the pairing
+        def arm(mean_logit):
+            seeds = mean_logit + rng.normal(0, 0.15, (3, 1))
+            return rng.random((3, 150)) < 1 / (1 + np.exp(-(seeds - difficulty)))
+        a, b = arm(2.0), arm(1.5)
+        # truth: expected pooled rate difference (seed effects and difficulty integrated out)
+        z = rng.normal(0, 1, 20000)
+        s = rng.normal(0, 0.15, 20000)
+        truth = np.mean(1 / (1 + np.exp(-(2.0 + s - z)))) - np.mean(1 / (1 + np.exp(-(1.5 + s - z))))
+        _, low, high = comparisons.paired_bootstrap(a, b, n_bootstrap=1000, seed=int(rng.integers(1 << 30)))
+        hits += low <= truth <= high
+    assert 0.88 <= hits / trials <= 0.99, hits / trials
+
+
+def _write_eval(path, dataset, train_seed, outcomes, eval_seed=0):
+    per_episode = [{"episode": i, "env_seed": 10_000 + i, "success": bool(x), "steps": 5}
+                   for i, x in enumerate(outcomes)]
+    path.write_text(json.dumps({"task": "can", "train_seed": train_seed, "eval_seed": eval_seed,
+                                "episodes": len(outcomes), "successes": int(sum(outcomes)),
+                                "success_rate": float(np.mean(outcomes)), "per_episode": per_episode,
+                                "tags": {"dataset": dataset}}))
+    return path
+
+
+def test_table_from_evaluation_files(tmp_path):
+    rng = np.random.default_rng(4)
+    paths = [_write_eval(tmp_path / f"{d}_{s}.json", d, s, rng.random(30) < p)
+             for d, p in (("B3", 0.9), ("B2", 0.85), ("B1", 0.5)) for s in range(3)]
+    paths.append(_write_eval(tmp_path / "A3.json", "A3", 0, rng.random(30) < 0.8))
+    table = comparisons.comparison_table(reports.episode_rows(paths))
+    assert list(table.columns) == comparisons.COLUMNS
+    assert table[["dataset_a", "dataset_b"]].values.tolist() == [["B2", "B3"], ["B2", "B1"]]
+    row = table.iloc[1]
+    assert row.seeds == "3/3" and row.episodes == 30 and "hierarchical" in row.method
+    assert row["diff"] == pytest.approx(row.rate_a - row.rate_b)
+    assert row.ci_low < row["diff"] < row.ci_high
+    assert "B2 − B1" in comparisons.sentence(row)
+
+    out = tmp_path / "comparisons.csv"
+    assert reports.main(["comparisons", *map(str, paths), "--csv", str(out)]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out), table, check_dtype=False)
+
+
+def test_datasets_on_other_initial_states_are_refused(tmp_path):
+    paths = [_write_eval(tmp_path / "B3.json", "B3", 0, [1, 0, 1]),
+             _write_eval(tmp_path / "B2.json", "B2", 0, [1, 1, 1], eval_seed=5)]
+    with pytest.raises(ValueError, match="can: B2 and B3 were not evaluated on the same"):
+        comparisons.comparison_table(reports.episode_rows(paths))

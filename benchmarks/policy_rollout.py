@@ -1,13 +1,15 @@
 """Rollout throughput of the policy vs the raw environment step rate of the same task.
 
-Raw rate: one Lift env stepping random actions (no policy). Rollout: ``policy.evaluate`` with
-K lockstep envs in one worker, DDIM inference batched over them, ``--episodes-per-env`` episodes
-per environment (environments are reused across episodes). Prints the policy time as a share of
-env time (goal <= 0.30) and the end-to-end rate (env steps over the whole wall time, set-up
-included) as a share of the raw rate (goal >= 0.75). The policy is the default CPU config with an untrained
-network (inference cost does not depend on the weights).
+Raw rate: one env of the task (``--task``, default Lift) stepping random actions (no policy).
+Rollout: ``policy.evaluate`` with K lockstep envs in one worker, DDIM inference batched over
+them, ``--episodes-per-env`` episodes per environment (environments are reused across
+episodes). Prints the policy time as a share of env time (goal <= 0.30) and the end-to-end rate
+(env steps over the whole wall time, set-up included) as a share of the raw rate (goal >= 0.75).
+The policy is the default CPU config with an untrained network (inference cost does not depend
+on the weights).
 
-    python benchmarks/policy_rollout.py [--envs 16] [--steps 80] [--threads 1] [--set key=value]
+    python benchmarks/policy_rollout.py [--task lift] [--envs 16] [--steps 80] [--episodes-per-env 3]
+                                        [--threads 1] [--set key=value]
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ def raw_env_rate(env_args: dict, steps: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
+    parser.add_argument("--task", default="lift", choices=sorted(sim.TASKS))
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 16])
     parser.add_argument("--steps", type=int, default=80, help="control steps per episode")
     parser.add_argument("--episodes-per-env", type=int, default=3)
@@ -52,7 +55,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
-        data = write_random_demo_file(Path(tmp) / "lift.hdf5", lengths=(60, 60))
+        data = write_random_demo_file(Path(tmp) / "demos.hdf5", args.task, lengths=(60, 60))
         cfg = load_config(None, {"train_steps": 0, "checkpoint_every": 0, **parse_set(args.set)})
         train(cfg, data, Path(tmp) / "run", progress=False)
         env_args = robomimic_io.read_env_args(data)

@@ -130,7 +130,7 @@ def dataset_options():
     """Command-line options of `python -m tsdpipe.datasets build` from the datasets section."""
     section = config["datasets"]
     keys = ("a_fraction", "budget_fraction", "margin", "chunk_frames", "min_segment_frames",
-            "valid_fraction", "seed")
+            "valid_fraction", "seed", "transitional")
     return " ".join(
         f"--{key.replace('_', '-')} {'null' if section[key] is None else section[key]}" for key in keys
     )

@@ -136,6 +136,15 @@ properties:
         type: integer
         minimum: 0
         default: 0
+      transitional:
+        description: >
+          What the transitional frames of TSD-condensed datasets grow from, nearest first, until the
+          budget is met. salient_and_start: the salient frames and each demo's first frame, so every
+          demo's start (initial state and the motion out of it) is kept. salient: salient frames only
+          (starts far from the first salient phase are dropped first).
+        type: string
+        enum: [salient_and_start, salient]
+        default: salient_and_start
       expansion:
         description: >
           Budget of the expansion datasets (A3_expand_salient, A3_expand_full). The held-out demos

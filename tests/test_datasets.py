@@ -28,8 +28,8 @@ def test_subset_is_seeded_and_sized():
 def test_condense_keeps_salient_and_grows_outward_to_the_budget():
     salient = [np.zeros(20, bool), np.zeros(10, bool)]
     salient[0][8:10] = True
-    keep = ds.condense(salient, budget=6, seed=0)
-    grown = ds.condense(salient, budget=26, seed=0)
+    keep = ds.condense(salient, budget=6, seed=0, transitional="salient")
+    grown = ds.condense(salient, budget=26, seed=0, transitional="salient")
     assert ds.segments(grown[1]) == [(2, 8)]  # a demo with nothing salient gives one central run
     assert sum(int(k.sum()) for k in keep) == 6
     assert keep[0][8:10].all()
@@ -38,6 +38,25 @@ def test_condense_keeps_salient_and_grows_outward_to_the_budget():
     assert not keep[1].any()  # the demo without salient frames comes last
     with pytest.raises(ValueError, match="budget_fraction.*below the 2 salient"):
         ds.condense(salient, budget=1, seed=0)
+
+
+def test_condense_keeps_every_demo_start():
+    """The default grows transitional frames from the salient frames and from each demo's start."""
+    salient = [np.zeros(40, bool), np.zeros(30, bool), np.zeros(12, bool)]
+    salient[0][30:34] = True
+    salient[1][20:22] = True
+    keep = ds.condense(salient, budget=6 + 3 + 2 * 7, seed=0)  # distance <= 2: 7 frames per step
+    assert sum(int(k.sum()) for k in keep) == 23
+    assert keep[0][30:34].all() and keep[1][20:22].all()
+    assert all(k[0] for k in keep)  # every start, also of the demo without salient frames
+    # equal growth around the 5 anchors: 2 salient runs and 3 starts
+    assert ds.segments(keep[0]) == [(0, 3), (28, 36)] and ds.segments(keep[2]) == [(0, 3)]
+    old = ds.condense(salient, budget=23, seed=0, transitional="salient")
+    assert not any(k[0] for k in old)  # the previous rule: starts far from salient frames go first
+    only_salient = ds.condense(salient, budget=6, seed=0)
+    assert sum(int(k.sum()) for k in only_salient) == 6 and not any(k[0] for k in only_salient)
+    with pytest.raises(ValueError, match="transitional"):
+        ds.condense(salient, budget=6, seed=0, transitional="middle")
 
 
 def test_random_chunks_hit_the_count_exactly_and_are_contiguous():

@@ -25,7 +25,7 @@ def test_segments_load_in_robomimic_sequence_dataset(tmp_path):
     keep, dropped = ds.drop_short_runs(keep, params.min_segment_frames)
     row = ds.write_dataset(demo_file, ["demo_0", "demo_1", "demo_2"], keep, out, params=params, file_attrs={},
                            dropped=dropped)
-    assert row == {"demos": 2, "segments": 3, "frames": 9 + 8 + 40, "dropped_segments": 1}
+    assert row == {"demos": 2, "starts_kept": 1, "segments": 3, "frames": 9 + 8 + 40, "dropped_segments": 1}
     assert rio.list_demos(out) == ["demo_0", "demo_1", "demo_2"]
     assert rio.total_samples(out) == row["frames"]
 

@@ -18,12 +18,19 @@ Names
     (B minus A) / plus as many frames of whole held-out demos. Built together by
     :mod:`tsdpipe.expansion` (they need the simulator), not by :func:`build`.
 
-How transitional frames are chosen for ``2``: by their distance in frames to the nearest
-salient frame of the same demo, nearest first (ties broken by a seeded shuffle). Salient
-intervals therefore grow outward evenly into their approach and departure motion — the context
-a policy needs to enter and leave a precise phase — and a demo's mid-transit frames, farthest
-from anything salient, are the first dropped. With the budget at the salient count
-(``budget_fraction: null``) nothing transitional is kept.
+How transitional frames are chosen for ``2``: by their distance in frames to the nearest anchor
+of the same demo, nearest first (ties broken by a seeded shuffle); the anchors are the salient
+frames and the demo's first frame (``transitional: salient_and_start``, the default). Salient
+intervals therefore grow outward evenly into their approach and departure motion, the context a
+policy needs to enter and leave a precise phase; every demo's start grows the same way, so the
+dataset shows the initial states a rollout begins from and the motion out of them; and a demo's
+mid-transit frames, farthest from any anchor, are the first dropped. Growing from salient frames
+alone (``transitional: salient``) drops the starts first wherever the first salient phase is
+far from the start: on 100 scripted Lift demos B2 then kept the first frame of 27 demos and
+B2_no_agile of none, and their policies failed to leave the initial pose (README, "Condensed
+datasets"). ``starts_kept`` in the frame table counts the source demos whose first frame is
+kept. With the budget at the salient count (``budget_fraction: null``) nothing transitional is
+kept.
 
 Every kept contiguous run of frames (a *segment*) becomes its own demo, named contiguously
 ``demo_0 ... demo_{N-1}``, with attrs ``source_demo``, ``source_start`` and ``source_end``
@@ -117,6 +124,8 @@ class BuildParams:
     min_segment_frames : kept segments shorter than this are dropped (and counted).
     valid_fraction : share of source demos whose segments form ``mask/valid``.
     seed : seed of the subset draw, tie-breaking and random chunks.
+    transitional : what the condensed datasets' transitional frames grow from (see
+        :func:`condense`): ``"salient_and_start"`` or ``"salient"``.
     """
 
     a_fraction: float = 0.5
@@ -126,6 +135,7 @@ class BuildParams:
     min_segment_frames: int = 4
     valid_fraction: float = 0.1
     seed: int = 0
+    transitional: str = "salient_and_start"
 
 
 def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
@@ -152,15 +162,25 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
 
 
-def condense(salient: Sequence[np.ndarray], budget: int, seed: int) -> list[np.ndarray]:
-    """Keep every salient frame, then the transitional frames nearest to them, up to ``budget``.
+TRANSITIONAL_RULES = ("salient_and_start", "salient")
+
+
+def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
+             transitional: str = "salient_and_start") -> list[np.ndarray]:
+    """Keep every salient frame, then the transitional frames nearest to an anchor, up to ``budget``.
 
     Parameters
     ----------
     salient : one boolean (T_i,) mask per demo.
     budget : total frames to keep; at least the number of salient frames.
     seed : seed of the tie-breaking shuffle.
+    transitional : what transitional frames grow from. ``"salient_and_start"``: the salient
+        frames and each demo's first frame, so every demo's start (the initial state and the
+        motion out of it) is kept like a salient interval; ``"salient"``: the salient frames only
+        (demos without any grow from their middle frame, after every other demo's frames).
     """
+    if transitional not in TRANSITIONAL_RULES:
+        raise ValueError(f"datasets.transitional must be one of {TRANSITIONAL_RULES}, got {transitional!r}")
     n_salient = int(sum(int(m.sum()) for m in salient))
     if budget < n_salient:
         raise ValueError(
@@ -169,19 +189,21 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int) -> list[np.n
         )
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
-    # Distance (frames) of each transitional frame to the nearest salient one in its demo.
-    # Demos without salient frames rank after every other demo's frames, growing from their
-    # middle frame so that what they contribute is one contiguous run.
+    # Distance (frames) of each frame to the nearest anchor of its demo.
     distance = []
     for mask in salient:
         mask = np.asarray(mask, dtype=bool)
-        if mask.any():
-            distance.append(ndimage.distance_transform_edt(~mask))
+        anchors = mask.copy()
+        if transitional == "salient_and_start" and len(mask):
+            anchors[0] = True
+        if anchors.any():
+            distance.append(ndimage.distance_transform_edt(~anchors))
         else:
             distance.append(total + np.abs(np.arange(len(mask)) - (len(mask) - 1) / 2))
     flat_distance = np.concatenate(distance)
+    not_salient = ~np.concatenate([np.asarray(m, dtype=bool) for m in salient])
     tie_break = np.random.default_rng([seed, 0xC]).random(total)
-    order = np.lexsort((tie_break, flat_distance))  # salient frames (distance 0) come first
+    order = np.lexsort((tie_break, flat_distance, not_salient))  # salient frames come first
     keep = np.zeros(total, dtype=bool)
     keep[order[:budget]] = True
     return np.split(keep, np.cumsum([len(m) for m in salient])[:-1])
@@ -279,7 +301,8 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
         if not 0.0 < params.budget_fraction <= 1.0:
             raise ValueError(f"datasets.budget_fraction must be in (0, 1] or null, got {params.budget_fraction}")
         budget = int(round(params.budget_fraction * sum(lengths)))
-    condensed, dropped = drop_short_runs(condense(salient, budget, params.seed), params.min_segment_frames)
+    condensed, dropped = drop_short_runs(condense(salient, budget, params.seed, params.transitional),
+                                         params.min_segment_frames)
     if spec.kind == "tsd":
         return condensed, dropped
     n_frames = int(sum(int(m.sum()) for m in condensed))
@@ -349,8 +372,10 @@ def write_segments(out: str | Path, segments_out: Sequence[robomimic_io.Demo], s
     seg_names = [f"demo_{i}" for i in range(len(segments_out))]
     masks = {"train": seg_names, "valid": [n for n, s in zip(seg_names, sources) if s in valid_sources]}
     robomimic_io.write_demos(out, segments_out, env_args, masks=masks, file_attrs=file_attrs)
+    starts = {src for src, seg in zip(sources, segments_out) if int(seg.attrs.get("source_start", 0)) == 0}
     return {
         "demos": len(unique_sources),
+        "starts_kept": len(starts),
         "segments": len(segments_out),
         "frames": int(sum(d.num_samples for d in segments_out)),
         "dropped_segments": dropped,
@@ -419,6 +444,7 @@ def add_params_arguments(parser) -> None:
     parser.add_argument("--min-segment-frames", type=int, default=defaults.min_segment_frames)
     parser.add_argument("--valid-fraction", type=float, default=defaults.valid_fraction)
     parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--transitional", choices=TRANSITIONAL_RULES, default=defaults.transitional)
 
 
 def params_from_args(args) -> BuildParams:
@@ -426,7 +452,7 @@ def params_from_args(args) -> BuildParams:
         a_fraction=args.a_fraction,
         budget_fraction=None if args.budget_fraction in ("null", "none") else float(args.budget_fraction),
         margin=args.margin, chunk_frames=args.chunk_frames, min_segment_frames=args.min_segment_frames,
-        valid_fraction=args.valid_fraction, seed=args.seed,
+        valid_fraction=args.valid_fraction, seed=args.seed, transitional=args.transitional,
     )
 
 
@@ -443,7 +469,7 @@ def _cmd_build(args) -> None:
     print(f"{args.task} {args.name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames")
 
 
-TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "dropped_segments"]
+TABLE_COLUMNS = ["task", "dataset", "demos", "starts_kept", "segments", "frames", "dropped_segments"]
 
 
 def _cmd_table(args) -> None:

@@ -260,7 +260,8 @@ def count_parameters(module: nn.Module) -> int:
 
 
 # ---------------------------------------------------------------------- files
-POLICY_FORMAT = "tsd-diffusion-policy/1"
+POLICY_FORMAT = "tsd-diffusion-policy/2"  # /1 was a pickle (torch.save), no longer read
+POLICY_FILE = "policy file"
 
 
 def resolve_device(name: str = "auto") -> torch.device:
@@ -273,38 +274,45 @@ def resolve_device(name: str = "auto") -> torch.device:
     return device
 
 
-def policy_payload(policy: DiffusionPolicy, obs_keys, env_args: dict | None, step: int) -> dict:
-    return {
-        "format": POLICY_FORMAT,
+def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, step: int) -> None:
+    """Write a policy file (safetensors): the weights as tensors, everything else as JSON."""
+    from policy import tensor_file
+
+    meta = {
         "config": policy.cfg.to_dict(),
         "obs_keys": list(obs_keys),
         "obs_dim": policy.obs_dim,
         "action_dim": policy.action_dim,
         "env_args": env_args,
         "step": int(step),
-        "state_dict": {k: v.detach().cpu() for k, v in policy.state_dict().items()},
     }
+    tensor_file.write(path, policy.state_dict(), meta, POLICY_FORMAT)
 
 
 def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPolicy, dict]:
-    """A trained policy (eval mode, on ``device``) and its file's metadata."""
+    """A trained policy (eval mode, on ``device``) and its file's metadata.
+
+    The file is checked against its ``.sha256`` sidecar (if any), then read as tensors and JSON
+    only (:mod:`policy.tensor_file`): a crafted file cannot run code. ValueError naming the file
+    for a file of another kind, an old pickle policy, or weights that do not fit the config.
+    """
     from pathlib import Path
+
+    from policy import tensor_file
+    from tsdpipe import integrity
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such policy file")
-    from tsdpipe import integrity
-
     integrity.verify(path)
+    state_dict, meta = tensor_file.read(path, POLICY_FORMAT, POLICY_FILE)
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 - any unpickling failure is a bad input file
-        raise ValueError(f"{path}: not a policy file ({type(err).__name__}: {err})") from None
-    if not isinstance(payload, dict) or payload.get("format") != POLICY_FORMAT:
-        raise ValueError(f"{path}: not a {POLICY_FORMAT} file")
-    cfg = PolicyConfig.from_dict(payload["config"])
-    policy = DiffusionPolicy(cfg, payload["obs_dim"], payload["action_dim"])
-    policy.load_state_dict(payload["state_dict"])
+        cfg = PolicyConfig.from_dict(meta["config"])
+        policy = DiffusionPolicy(cfg, int(meta["obs_dim"]), int(meta["action_dim"]))
+        policy.load_state_dict(state_dict)
+        if not isinstance(meta["obs_keys"], list):
+            raise TypeError(f"obs_keys is {type(meta['obs_keys']).__name__}, not a list")
+    except (KeyError, TypeError, RuntimeError, ValueError) as err:
+        raise ValueError(f"{path}: not a valid {POLICY_FORMAT} {POLICY_FILE} ({type(err).__name__}: {err})") from None
     policy.to(resolve_device(device) if isinstance(device, str) else device).eval()
-    meta = {k: v for k, v in payload.items() if k != "state_dict"}
-    return policy, meta
+    return policy, {"format": POLICY_FORMAT, **meta}

@@ -2,18 +2,16 @@
 
 Outputs in ``out_dir``:
   checkpoint.pt  every ``checkpoint_every`` steps (atomic): model, EMA, optimizer, LR schedule,
-                 RNG states (torch, numpy, python, data and noise generators), step, losses.
-  policy.pt      the final EMA policy (see ``model.load_policy``).
+                 RNG states (torch, numpy, python, data and noise generators), step, losses
+                 (safetensors + JSON, see ``write_checkpoint``; no pickle).
+  policy.pt      the final EMA policy (safetensors + JSON, see ``model.save_policy``).
   train.json     steps, samples/s, wall time, final loss, loss curve, timing shares, config.
 """
 
 from __future__ import annotations
 
 import copy
-import errno
 import math
-import os
-import shutil
 import random
 import time
 from pathlib import Path
@@ -24,7 +22,8 @@ import torch
 
 from policy.config import PolicyConfig
 from policy.data import SequenceDataset, obs_keys_for
-from policy.model import DiffusionPolicy, count_parameters, policy_payload, resolve_device
+from policy import tensor_file
+from policy.model import DiffusionPolicy, count_parameters, resolve_device, save_policy
 from tsdpipe import integrity, robomimic_io
 from tsdpipe.cli_util import write_json
 
@@ -71,18 +70,76 @@ def lr_lambda(cfg: PolicyConfig) -> Callable[[int], float]:
     return f
 
 
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+CHECKPOINT_FORMAT = "tsd-diffusion-policy-checkpoint/1"
+CHECKPOINT_FILE = "training checkpoint"
+
+
+def write_checkpoint(path: Path, state: dict) -> None:
+    """Write a checkpoint (safetensors): model, EMA, optimizer tensors and RNG byte states as
+    tensors; config, step, losses, scheduler, optimizer groups and numpy/python RNG as JSON.
+
+    ``state`` has the keys :func:`read_checkpoint` returns.
+    """
+    tensors = {**tensor_file.prefixed(state["model"], "model"), **tensor_file.prefixed(state["ema"], "ema")}
+    optimizer_values = {}
+    for index, entry in state["optimizer"]["state"].items():
+        for name, value in entry.items():
+            if torch.is_tensor(value):
+                tensors[f"optimizer/{index}/{name}"] = value
+            else:
+                optimizer_values.setdefault(str(index), {})[name] = value
+    rng = state["rng"]
+    for name in ("torch", "data", "noise", "cuda"):
+        if rng.get(name) is not None:
+            tensors[f"rng/{name}"] = rng[name]
+    numpy_name, numpy_keys, pos, has_gauss, cached_gaussian = rng["numpy"]
+    version, python_state, gauss_next = rng["python"]
+    meta = {
+        **{k: state[k] for k in ("config", "data_sha256", "step", "losses", "wall_s", "scheduler")},
+        "optimizer_param_groups": state["optimizer"]["param_groups"],
+        "optimizer_values": optimizer_values,
+        "rng": {"numpy": [numpy_name, numpy_keys.tolist(), int(pos), int(has_gauss), float(cached_gaussian)],
+                "python": [version, list(python_state), gauss_next],
+                "noise_device": rng["noise_device"]},
+    }
+    tensor_file.write(path, tensors, meta, CHECKPOINT_FORMAT)
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """A checkpoint written by :func:`write_checkpoint`, as the dict it was written from.
+
+    ValueError naming the file for a file of another kind (an old pickle checkpoint included:
+    it is refused unopened) or one with missing entries.
+    """
+    tensors, meta = tensor_file.read(path, CHECKPOINT_FORMAT, CHECKPOINT_FILE)
     try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except (OSError, RuntimeError) as err:
-        tmp.unlink(missing_ok=True)
-        # torch reports a full disk as an opaque RuntimeError from its zip writer
-        free = shutil.disk_usage(path.parent).free
-        code = err.errno if isinstance(err, OSError) and err.errno else errno.ENOSPC if free < 1 << 20 else None
-        message = f"{path}: not written ({err}); {free} bytes free on its disk"
-        raise (OSError(code, message, str(path)) if code else OSError(message)) from None
+        optimizer_state: dict[int, dict] = {}
+        for key, value in tensor_file.unprefixed(tensors, "optimizer").items():
+            index, name = key.split("/", 1)
+            optimizer_state.setdefault(int(index), {})[name] = value
+        for index, values in meta["optimizer_values"].items():
+            optimizer_state.setdefault(int(index), {}).update(values)
+        groups = [{**g, "betas": tuple(g["betas"])} if "betas" in g else g for g in meta["optimizer_param_groups"]]
+        numpy_name, numpy_keys, pos, has_gauss, cached_gaussian = meta["rng"]["numpy"]
+        version, python_state, gauss_next = meta["rng"]["python"]
+        rng = {name: tensors.get(f"rng/{name}") for name in ("torch", "data", "noise", "cuda")}
+        rng.update(numpy=(str(numpy_name), np.asarray(numpy_keys, dtype=np.uint32), int(pos), int(has_gauss),
+                          float(cached_gaussian)),
+                   python=(int(version), tuple(int(v) for v in python_state), gauss_next),
+                   noise_device=str(meta["rng"]["noise_device"]))
+        missing = [name for name in ("torch", "data", "noise") if rng[name] is None]
+        if missing:
+            raise KeyError(f"rng/{missing[0]}")
+        return {
+            **{k: meta[k] for k in ("config", "data_sha256", "step", "losses", "wall_s", "scheduler")},
+            "model": tensor_file.unprefixed(tensors, "model"),
+            "ema": tensor_file.unprefixed(tensors, "ema"),
+            "optimizer": {"state": optimizer_state, "param_groups": groups},
+            "rng": rng,
+        }
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path}: not a complete {CHECKPOINT_FORMAT} {CHECKPOINT_FILE} "
+                         f"(missing or malformed {err})") from None
 
 
 def _config_diff(a: dict, b: dict) -> list[str]:
@@ -94,7 +151,10 @@ def resumable(out_dir: str | Path, cfg: PolicyConfig, data: str | Path) -> tuple
     ckpt_path = Path(out_dir) / CHECKPOINT
     if not ckpt_path.is_file():
         return False, "no checkpoint"
-    checkpoint = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    try:
+        checkpoint = read_checkpoint(ckpt_path)
+    except ValueError as err:
+        return False, f"checkpoint not usable: {err}"
     diff = _config_diff(checkpoint["config"], cfg.to_dict())
     if diff:
         return False, f"checkpoint config differs in {', '.join(diff)}"
@@ -118,7 +178,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     if resume:
         if not ckpt_path.is_file():
             raise FileNotFoundError(f"{ckpt_path}: no checkpoint to resume from")
-        checkpoint = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        checkpoint = read_checkpoint(ckpt_path)
         diff = _config_diff(checkpoint["config"], cfg.to_dict())
         if diff:
             raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
@@ -169,7 +229,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     data_sha256 = integrity.digest(data)
 
     def save_checkpoint() -> None:
-        _atomic_save({
+        write_checkpoint(ckpt_path, {
             "config": cfg.to_dict(),
             "data_sha256": data_sha256,
             "step": step,
@@ -188,7 +248,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
             },
             "losses": losses,
             "wall_s": wall_before + (time.perf_counter() - t_start),
-        }, ckpt_path)
+        })
 
     sync = (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else (lambda: None)
     t_data = t_net = t_opt = 0.0
@@ -236,7 +296,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     loop_s = time.perf_counter() - t_start
     steps_this_run = step - first_step
     save_checkpoint()
-    _atomic_save(policy_payload(ema.model, obs_keys, env_args, step), out_dir / POLICY)
+    save_policy(out_dir / POLICY, ema.model, obs_keys, env_args, step)
     integrity.record(out_dir / POLICY)
 
     k = cfg.log_every

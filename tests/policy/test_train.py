@@ -6,8 +6,10 @@ import sys
 import pytest
 import torch
 
+from policy import tensor_file
 from policy.fixtures import tiny_config
-from policy.train import train
+from policy.model import POLICY_FORMAT
+from policy.train import read_checkpoint, train
 
 
 class Interrupt(Exception):
@@ -15,7 +17,7 @@ class Interrupt(Exception):
 
 
 def _weights(path):
-    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+    return tensor_file.read(path, POLICY_FORMAT, "policy file")[0]
 
 
 def test_training_is_deterministic(demo_file, tmp_path):
@@ -49,8 +51,8 @@ def test_kill_and_resume_equals_uninterrupted(demo_file, tmp_path):
     assert resumed["loss_curve"] == full["loss_curve"]
     wf, wr = _weights(tmp_path / "full" / "policy.pt"), _weights(tmp_path / "cut" / "policy.pt")
     assert all(torch.equal(wf[k], wr[k]) for k in wf)
-    cf = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=False)
-    cr = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)
+    cf = read_checkpoint(tmp_path / "full" / "checkpoint.pt")
+    cr = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
     assert all(torch.equal(cf["model"][k], cr["model"][k]) for k in cf["model"])
 
 

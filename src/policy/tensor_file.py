@@ -1,0 +1,94 @@
+"""Policy and checkpoint files: safetensors containers of tensors plus JSON metadata.
+
+A file holds named tensors and two metadata strings: ``format`` (what kind of file it is, e.g.
+``tsd-diffusion-policy/2``) and ``meta`` (a JSON object). Reading parses only the safetensors
+header (JSON) and raw tensor bytes, so a file received from elsewhere can hold wrong numbers but
+cannot run code. Files written by ``torch.save`` (pickles, the format before this one) are
+refused, unopened, with a message saying so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import torch
+
+# How the two container kinds that pickle start: torch.save's zip archive, a protocol >= 2 pickle.
+_ZIP_MAGIC = b"PK\x03\x04"
+_PICKLE_MAGIC = b"\x80"
+
+
+def write(path: str | Path, tensors: dict[str, torch.Tensor], meta: dict, file_format: str) -> None:
+    """Write ``tensors`` and the JSON-serializable ``meta`` to ``path`` atomically.
+
+    Tensors are copied to the CPU as they are (dtype and values bit for bit). A full disk is an
+    ``OSError`` naming the file and the free space; a previous version stays in place.
+    """
+    from safetensors.torch import save
+
+    path = Path(path)
+    content = save({name: t.detach().cpu().contiguous() for name, t in tensors.items()},
+                   metadata={"format": file_format, "meta": json.dumps(meta, sort_keys=True)})
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(content)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        free = shutil.disk_usage(path.parent).free
+        raise OSError(err.errno, f"{path}: not written ({err.strerror or err}); {free} bytes free on its disk",
+                      str(path)) from None
+
+
+def read(path: str | Path, file_format: str, what: str) -> tuple[dict[str, torch.Tensor], dict]:
+    """The tensors (on the CPU) and metadata of a file written by :func:`write` as ``file_format``.
+
+    ``what`` names the expected kind in errors ("policy file", "training checkpoint"). A missing
+    file is a FileNotFoundError; a pickle, another kind of file or a safetensors file of another
+    format is a ValueError naming the file and what was expected. Nothing in the file is executed.
+    """
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what}")
+    expected = f"a {what} ({file_format}: safetensors with JSON metadata)"
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head.startswith(_ZIP_MAGIC) or head.startswith(_PICKLE_MAGIC):
+        raise ValueError(f"{path}: a pickle (torch.save) file, as policies and checkpoints were written before "
+                         f"{file_format}; not opened, because unpickling can run code that the file names. "
+                         f"Expected {expected}: rebuild it with `python -m policy train`")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            metadata = f.metadata() or {}
+            found = metadata.get("format")
+            if found != file_format:
+                raise ValueError(f"{path}: a safetensors file of format {found!r}; expected {expected}")
+            tensors = {name: f.get_tensor(name) for name in f.keys()}
+    except ValueError:
+        raise
+    except Exception as err:  # noqa: BLE001 - safetensors' own error type for a malformed file
+        raise ValueError(f"{path}: not {expected} ({type(err).__name__}: {err})") from None
+    try:
+        meta = json.loads(metadata.get("meta", ""))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: its 'meta' metadata is not valid JSON ({err}); expected {expected}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its 'meta' metadata is not a JSON object; expected {expected}")
+    return tensors, meta
+
+
+def prefixed(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    """``{"a": t}`` -> ``{"<prefix>/a": t}``: several state dicts in one file."""
+    return {f"{prefix}/{name}": t for name, t in tensors.items()}
+
+
+def unprefixed(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    """The entries of ``tensors`` under ``<prefix>/``, with the prefix removed."""
+    start = prefix + "/"
+    return {name[len(start):]: t for name, t in tensors.items() if name.startswith(start)}

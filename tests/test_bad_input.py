@@ -52,8 +52,31 @@ def _replace(group, key, value) -> None:
     group[key] = value
 
 
+def _point_outside(path: Path, key: str, kind: str) -> None:
+    """Replace dataset ``key`` by one whose data HDF5 would read from another file."""
+    with h5py.File(path, "r+") as f:
+        value = f[key][()]
+        del f[key]
+        outside = path.with_name(f"{path.stem}_outside.{'bin' if kind == 'storage' else 'h5'}")
+        if kind == "storage":  # raw bytes of any file, e.g. a private key
+            outside.write_bytes(value.tobytes())
+            f.create_dataset(key, shape=value.shape, dtype=value.dtype, external=[(str(outside), 0, value.nbytes)])
+            return
+        with h5py.File(outside, "w") as other:
+            other["x"] = value
+        if kind == "link":
+            f[key] = h5py.ExternalLink(str(outside), "/x")
+        else:
+            layout = h5py.VirtualLayout(shape=value.shape, dtype=value.dtype)
+            layout[:] = h5py.VirtualSource(str(outside), "x", shape=value.shape)
+            f.create_virtual_dataset(key, layout)
+
+
 # name -> (mutation of a valid 3-demo Lift file, text the error must contain)
 MALFORMED = {
+    "external_storage": (lambda p: _point_outside(p, "data/demo_0/obs/object", "storage"), "external file"),
+    "external_link": (lambda p: _point_outside(p, "data/demo_1/actions", "link"), "external link"),
+    "virtual_dataset": (lambda p: _point_outside(p, "data/demo_2/obs/robot0_eef_pos", "virtual"), "virtual dataset"),
     "not_hdf5": (lambda p: p.write_bytes(b"this is not an HDF5 file\n" * 40), "HDF5"),
     "truncated": (lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 3]), "HDF5"),
     "no_data_group": (lambda p: _edit(p, lambda f: f.move("data", "payload")), "data"),

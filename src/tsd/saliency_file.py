@@ -71,6 +71,7 @@ def read_masks(path: str | Path) -> tuple[list[str], list[np.ndarray], list[np.n
         raise FileNotFoundError(f"{path}: no such saliency file")
     integrity.verify(path)
     with h5py.File(path, "r") as f:
+        integrity.check_self_contained(f, path)
         if f.attrs.get("format") != FORMAT:
             raise ValueError(f"{path}: not a TSD saliency file (format {f.attrs.get('format')!r}, expected {FORMAT!r})")
         names = sorted(f["demos"], key=lambda n: int(n.split("_")[-1]))
@@ -84,6 +85,7 @@ def read_arm(path: str | Path, arm: str) -> dict:
     """Curves and per-demo arrays of one arm, for plots: {"attrs", "curves", "demos": {name: {...}}}."""
     integrity.verify(path)
     with h5py.File(path, "r") as f:
+        integrity.check_self_contained(f, path)
         g = f[f"arms/{arm}"]
         return {
             "attrs": dict(g.attrs),

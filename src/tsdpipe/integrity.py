@@ -132,6 +132,50 @@ def digest(path: str | Path) -> str:
     return _verified[key]
 
 
+class ExternalReferenceError(ValueError):
+    """An HDF5 file that would make its reader open other files."""
+
+
+# Files found self-contained in this process: (path, size, mtime_ns).
+_self_contained: set[tuple[str, int, int]] = set()
+
+
+def check_self_contained(f: h5py.File, path: str | Path) -> None:
+    """Refuse an HDF5 file whose reading would open files other than itself.
+
+    External links, datasets kept in external raw files and virtual datasets make HDF5 read
+    whatever file their author named (a private key as an observation array, then copied into
+    a dataset that gets shared). The pipeline never writes them, so a file holding one is an
+    ExternalReferenceError naming the file, the object and the file it points to.
+    """
+    path = Path(path)
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key in _self_contained:
+        return
+    found: list[str] = []
+
+    def link(name: str, info) -> None:
+        if not isinstance(info, (h5py.HardLink, h5py.SoftLink)):
+            found.append(f"{name} is an external link to {getattr(info, 'filename', '?')}")
+
+    def dataset(name: str, obj) -> None:
+        if isinstance(obj, h5py.Dataset):
+            plist = obj.id.get_create_plist()
+            if plist.get_external_count():
+                found.append(f"{name} keeps its data in the external file {plist.get_external(0)[0].decode()}")
+            elif plist.get_layout() == h5py.h5d.VIRTUAL:
+                found.append(f"{name} is a virtual dataset reading {plist.get_virtual_filename(0)}")
+
+    f.visititems_links(link)
+    if not found:
+        f.visititems(dataset)
+    if found:
+        raise ExternalReferenceError(f"{path}: {found[0]}; not read, because a pipeline file must hold its own "
+                                     f"data ({len(found)} such object(s) in the file)")
+    _self_contained.add(key)
+
+
 def check_tree(root: str | Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     """Verify every artifact with a sidecar under ``root``; return (good, [(bad, reason)])."""
     good, bad = [], []

@@ -66,7 +66,8 @@ class Demo:
 def open_file(path: str | Path, mode: str = "r") -> h5py.File:
     """Open an HDF5 file; a missing, non-HDF5 or corrupted file is an error naming the path.
 
-    Read mode checks the file against its ``.sha256`` sidecar first (:mod:`tsdpipe.integrity`).
+    Read mode checks the file against its ``.sha256`` sidecar first and refuses one that links
+    to other files (:mod:`tsdpipe.integrity`).
     """
     path = Path(path)
     if mode == "r" and not path.is_file():
@@ -74,9 +75,16 @@ def open_file(path: str | Path, mode: str = "r") -> h5py.File:
     if mode == "r":
         integrity.verify(path)
     try:
-        return h5py.File(path, mode)
+        f = h5py.File(path, mode)
     except OSError as err:
         raise OSError(f"{path}: not a readable HDF5 file ({err})") from None
+    if mode == "r":
+        try:
+            integrity.check_self_contained(f, path)
+        except integrity.ExternalReferenceError:
+            f.close()
+            raise
+    return f
 
 
 def demo_index(name: str) -> int:

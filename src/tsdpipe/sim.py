@@ -182,7 +182,9 @@ def restore(env, model_file: str, state: np.ndarray) -> dict[str, np.ndarray]:
     from the recorded initial state reproduces the demo step for step.
     """
     env.reset()
-    env.reset_from_xml_string(env.edit_model_xml(model_file))
+    xml = env.edit_model_xml(model_file)
+    check_scene_files(xml)
+    env.reset_from_xml_string(xml)
     env.sim.reset()
     env.sim.set_state_from_flattened(np.asarray(state))
     env.sim.forward()
@@ -190,6 +192,42 @@ def restore(env, model_file: str, state: np.ndarray) -> dict[str, np.ndarray]:
     # forced update fills; the second pass returns what env.step would have returned.
     env._get_observations(force_update=True)
     return low_dim_obs(env._get_observations(force_update=True))
+
+
+def check_scene_files(xml: str, assets_root: str | None = None) -> None:
+    """Refuse a scene XML (a demo's ``model_file``) that names files outside robosuite's package.
+
+    MuJoCo reads every file an MJCF names (``<include>``, meshes, textures, height fields): a
+    crafted ``model_file`` could make it read any file. Recorded scenes only use robosuite's
+    own assets, which ``edit_model_xml`` maps into the installed package. Every ``file*``
+    attribute, resolved as MuJoCo does for a model given as a string (``<compiler>``'s
+    ``meshdir``/``texturedir``/``assetdir``, then the working directory), must lie inside
+    ``assets_root`` (default: that package). ValueError naming the element and path otherwise.
+    """
+    import xml.etree.ElementTree as ET
+
+    if assets_root is None:
+        import robosuite
+
+        assets_root = os.path.dirname(robosuite.__file__)
+    root = os.path.realpath(assets_root)
+    try:
+        tree = ET.fromstring(xml)
+    except ET.ParseError as err:
+        raise ValueError(f"model_file: not valid XML ({err})") from None
+    dirs: dict[str, str] = {}
+    for compiler in tree.iter("compiler"):
+        dirs.update({k: v for k, v in compiler.attrib.items() if k in ("meshdir", "texturedir", "assetdir")})
+    for element in tree.iter():
+        for name, value in element.attrib.items():
+            if not name.startswith("file"):
+                continue
+            kind = "texturedir" if element.tag == "texture" else "meshdir" if element.tag in ("mesh", "hfield", "skin") else None
+            base = dirs.get(kind, dirs.get("assetdir", "")) if kind else ""
+            real = os.path.realpath(os.path.join(os.getcwd(), base, value))
+            if os.path.commonpath([real, root]) != root:
+                raise ValueError(f"model_file: <{element.tag} {name}={value!r}> names a file outside robosuite's "
+                                 f"package {root}; a recorded scene may only use robosuite's own assets")
 
 
 def is_success(env) -> bool:

@@ -23,7 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from tsdpipe import robomimic_io, sim
+from tsdpipe import integrity, robomimic_io, sim
 
 REQUIRED_DATASETS = ("actions", "rewards", "dones", "states")
 REQUIRED_GROUPS = ("obs", "next_obs")
@@ -198,6 +198,7 @@ def validate_demo_file(path: str | Path, task: str | None = None) -> dict:
     except OSError as exc:
         raise DemoFileError(path, None, "file", f"cannot be opened as HDF5 ({exc})") from None
     with f:
+        integrity.check_self_contained(f, path)
         if "data" not in f or not isinstance(f["data"], h5py.Group):
             raise DemoFileError(path, None, "data", "missing group (not a Robomimic demonstration file)")
         data = f["data"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -27,21 +28,28 @@ def write(path: str | Path, tensors: dict[str, torch.Tensor], meta: dict, file_f
     Tensors are copied to the CPU as they are (dtype and values bit for bit). A full disk is an
     ``OSError`` naming the file and the free space; a previous version stays in place.
     """
-    from safetensors.torch import save
+    from safetensors import SafetensorError, safe_open
+    from safetensors.torch import save_file
 
     path = Path(path)
-    content = save({name: t.detach().cpu().contiguous() for name, t in tensors.items()},
-                   metadata={"format": file_format, "meta": json.dumps(meta, sort_keys=True)})
     tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "wb") as f:
-            f.write(content)
+        save_file({name: t.detach().cpu().contiguous() for name, t in tensors.items()}, str(tmp),
+                  metadata={"format": file_format, "meta": json.dumps(meta, sort_keys=True)})
+        with safe_open(str(tmp), framework="pt"):
+            pass  # a short write leaves a file whose header names bytes it does not hold
         os.replace(tmp, path)
-    except OSError as err:
+    except (OSError, SafetensorError) as err:
         tmp.unlink(missing_ok=True)
-        free = shutil.disk_usage(path.parent).free
-        raise OSError(err.errno, f"{path}: not written ({err.strerror or err}); {free} bytes free on its disk",
-                      str(path)) from None
+        # safetensors reports an I/O failure as text ending in "(os error <errno>)"
+        found = re.search(r"os error (\d+)", str(err))
+        code = err.errno if isinstance(err, OSError) else int(found.group(1)) if found else None
+        try:
+            where = f"{shutil.disk_usage(path.parent).free} bytes free on its disk"
+        except OSError:
+            where = "its folder is not accessible"
+        message = f"{path}: not written ({err}); {where}"
+        raise (OSError(code, message, str(path)) if code else OSError(message)) from None
 
 
 def read(path: str | Path, file_format: str, what: str) -> tuple[dict[str, torch.Tensor], dict]:

@@ -131,3 +131,25 @@ def test_cli_train_sigkill_resume_and_bad_input(demo_file, tmp_path):
         lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
         assert len(lines) == 1 and needle in lines[0], proc.stderr[-2000:]
         assert "Traceback" not in proc.stderr
+
+
+def test_failed_write_raises_and_keeps_the_previous_file(tmp_path):
+    """A write cut short (here by a file size limit, as by a full disk) names the file; the old one stays."""
+    import errno
+    import resource
+    import signal
+
+    path = tmp_path / "checkpoint.pt"
+    tensor_file.write(path, {"w": torch.zeros(4)}, {"step": 1}, "test/1")
+    before = path.read_bytes()
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, hard))
+    try:
+        with pytest.raises(OSError) as err:
+            tensor_file.write(path, {"w": torch.zeros(100_000)}, {"step": 2}, "test/1")
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, handler)
+    assert err.value.errno == errno.EFBIG and str(path) in str(err.value) and "bytes free" in str(err.value)
+    assert path.read_bytes() == before and not path.with_name(path.name + ".tmp").exists()

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-# How the two container kinds that pickle start: torch.save's zip archive, a protocol >= 2 pickle.
+# First bytes of pickled files: torch.save's zip archive, and a pickle of protocol 2 or later.
 _ZIP_MAGIC = b"PK\x03\x04"
 _PICKLE_MAGIC = b"\x80"
 

@@ -6,8 +6,10 @@ import sys
 import pytest
 import torch
 
+from policy import tensor_file
 from policy.fixtures import tiny_config
-from policy.train import train
+from policy.model import POLICY_FORMAT
+from policy.train import read_checkpoint, train
 
 
 class Interrupt(Exception):
@@ -15,7 +17,7 @@ class Interrupt(Exception):
 
 
 def _weights(path):
-    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+    return tensor_file.read(path, POLICY_FORMAT, "policy file")[0]
 
 
 def test_training_is_deterministic(demo_file, tmp_path):
@@ -49,8 +51,8 @@ def test_kill_and_resume_equals_uninterrupted(demo_file, tmp_path):
     assert resumed["loss_curve"] == full["loss_curve"]
     wf, wr = _weights(tmp_path / "full" / "policy.pt"), _weights(tmp_path / "cut" / "policy.pt")
     assert all(torch.equal(wf[k], wr[k]) for k in wf)
-    cf = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=False)
-    cr = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)
+    cf = read_checkpoint(tmp_path / "full" / "checkpoint.pt")
+    cr = read_checkpoint(tmp_path / "cut" / "checkpoint.pt")
     assert all(torch.equal(cf["model"][k], cr["model"][k]) for k in cf["model"])
 
 
@@ -129,3 +131,25 @@ def test_cli_train_sigkill_resume_and_bad_input(demo_file, tmp_path):
         lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
         assert len(lines) == 1 and needle in lines[0], proc.stderr[-2000:]
         assert "Traceback" not in proc.stderr
+
+
+def test_failed_write_raises_and_keeps_the_previous_file(tmp_path):
+    """A write cut short (here by a file size limit, as by a full disk) names the file; the old one stays."""
+    import errno
+    import resource
+    import signal
+
+    path = tmp_path / "checkpoint.pt"
+    tensor_file.write(path, {"w": torch.zeros(4)}, {"step": 1}, "test/1")
+    before = path.read_bytes()
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, hard))
+    try:
+        with pytest.raises(OSError) as err:
+            tensor_file.write(path, {"w": torch.zeros(100_000)}, {"step": 2}, "test/1")
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, handler)
+    assert err.value.errno == errno.EFBIG and str(path) in str(err.value) and "bytes free" in str(err.value)
+    assert path.read_bytes() == before and not path.with_name(path.name + ".tmp").exists()

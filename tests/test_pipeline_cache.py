@@ -44,16 +44,19 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     md = (res / "tables" / "frames.md").read_text()
     assert all(name in md for name in names)
     success = pd.read_csv(res / "tables" / "success.csv")
-    assert list(success.columns) == ["task", "dataset", "seed", "episodes", "successes", "success_rate"]
+    assert list(success.columns) == ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
     assert sorted(success["dataset"]) == sorted(names)
     assert (success["success_rate"] == success["successes"] / success["episodes"]).all()
+    comparisons = pd.read_csv(res / "tables" / "comparisons.csv")
+    assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == [["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]]
+    assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
     for figure in sorted((work / "figures" / "smoke").rglob("*")):
         if figure.suffix == ".png":
             with Image.open(figure) as image:
                 image.verify()
         elif figure.suffix == ".pdf":
             assert figure.read_bytes()[:5] == b"%PDF-"
-    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 7
+    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 8
     summary = (res / "summary.md").read_text()
     assert "## lift" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
     manifest = json.loads((res / "manifest.json").read_text())

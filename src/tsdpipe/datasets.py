@@ -469,7 +469,7 @@ def _cmd_build(args) -> None:
     print(f"{args.task} {args.name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames")
 
 
-TABLE_COLUMNS = ["task", "dataset", "demos", "starts_kept", "segments", "frames", "dropped_segments"]
+TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "dropped_segments", "starts_kept"]
 
 
 def _cmd_table(args) -> None:

@@ -70,17 +70,28 @@ class TSDConfig:
         aligned median speed well below it means the demos are holding still.
         Default 0.01.
     boundary_rest_min_weight : float
-        Frames whose rest weight is at least this (0.05: median speed below
-        about 1.7 cm/s at the default rest speed) and that connect to the
-        first or the last reference frame form the leading / trailing rest.
-        Default 0.05.
+        A demo is at rest where its own rest weight ``exp(-(v/rest_speed)^2)``
+        is at least this (0.05: speed below about 1.7 cm/s at the default
+        rest speed).  A demo whose first (last) frame is at rest has a start
+        (end) zone: see ``boundary_approach_speed_mps``.  Default 0.05.
+    boundary_approach_speed_mps : float
+        A start or end zone runs, in the demo's own time, from its end through
+        every connected frame slower than this (m/s): the rest, however long,
+        plus the slow departure from it or the slow final approach into it.
+        Zone frames are never precise; on the reference timeline the leading
+        and trailing rest are the frames, connected to either end, where at
+        least half the demos are in a zone: they get the rest penalty and are
+        not searched for valleys.  Default 0.05, the value of
+        ``precise_max_speed_mps``: the frames just outside a zone are at least
+        that fast, so the slow approach into a rest cannot be what makes a
+        valley slow enough to be precise.
     rest_penalty_nats : float
-        Entropy (nats) added at full rest weight to the leading and trailing
-        rest only (scaled by the rest weight), so start/end rests (low entropy
-        but not precision) are pushed up, never into a valley.  A pause in the
-        middle of the task (the gripper closing at the grasp) is NOT
-        penalised: it happens where demos converge and is precise
-        manipulation.  Default 20.
+        Entropy (nats) added to the leading and trailing rest on the reference
+        timeline, scaled by the share of demos in their zones, so start/end
+        rests (low entropy but not precision) are pushed up, never into a
+        valley.  A pause in the middle of the task (the gripper closing at
+        the grasp) is NOT penalised: it happens where demos converge and is
+        precise manipulation.  Default 20.
     velocity_variance_penalty_nats : float
         Entropy (nats) added at the step with the largest cross-demo velocity
         variance (normalised to [0, 1] by its maximum): precise phases are
@@ -107,6 +118,18 @@ class TSDConfig:
         task's transit speed (90th percentile of the median speed), so a fast
         transport funnelling into a shared spot is not precise.  0 disables.
         Default 0.4.
+    precise_max_speed_mps : float
+        Absolute anchor of the precise decision (m/s): a valley's ends are
+        trimmed (towards its minimum) while the median aligned speed exceeds
+        this, and a valley is precise only if at least ``valley_min_frames``
+        of its frames (outside the leading and trailing rest) are at or below
+        it.  The valley rule is relative (a dip of the task's own curve)
+        and finds dips in any task; precise motion is also slow in absolute
+        terms.  Default 0.05: precise phases run at 0-5 cm/s (planted
+        descents and placements 2-3.5 cm/s; the scripted Lift, Can and Square
+        final approaches 1-6 cm/s, the gripper closing at 0), transits at
+        0.1-0.6 m/s, and the spurious valleys of an all-transit control
+        (via points passed at 0.1-0.2 m/s) lay in transit.
     valley_min_frames : int
         Minimum valley duration in reference frames.  Default 4.
     expand_radius_m : float
@@ -169,12 +192,14 @@ class TSDConfig:
     entropy_one_point_per_demo: bool = True
     rest_speed_mps: float = 0.01
     boundary_rest_min_weight: float = 0.05
+    boundary_approach_speed_mps: float = 0.05
     rest_penalty_nats: float = 20.0
     velocity_variance_penalty_nats: float = 1.0
     valley_min_prominence_nats: float = 1.5
     valley_relative_prominence: float = 0.3
     valley_edge_fraction: float = 0.5
     valley_fast_speed_fraction: float = 0.4
+    precise_max_speed_mps: float = 0.05
     valley_min_frames: int = 4
     expand_radius_m: float = 0.003
     expand_max_frames: int = 10
@@ -193,7 +218,8 @@ class TSDConfig:
     def __post_init__(self) -> None:
         positive = (
             "band_fraction medoid_band_fraction position_floor_m rest_speed_mps "
-            "rdp_epsilon_m pause_speed_mps centripetal_min_mps2 expand_radius_m"
+            "rdp_epsilon_m pause_speed_mps centripetal_min_mps2 expand_radius_m "
+            "boundary_approach_speed_mps precise_max_speed_mps"
         ).split()
         for name in positive:
             value = getattr(self, name)

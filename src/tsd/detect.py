@@ -9,8 +9,8 @@ import numpy as np
 from .agile import agile_for_demo
 from .align import align_to_reference, select_reference
 from .config import TSDConfig
-from .precise import (detect_valleys, entropy_on_reference, precise_segments, segments_to_mask,
-                      trim_fast_flanks)
+from .precise import (demo_end_zones, detect_valleys, entropy_on_reference, precise_segments, segments_to_mask,
+                      slow_enough, trim_fast_flanks)
 
 
 @dataclass
@@ -233,8 +233,9 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
         rest = np.full(n_ref, np.nan)
     else:
         velocities = [a["velocity"] for a in agile]
+        zones = demo_end_zones(velocities, config)
         raw, weighted, rest, var, _, boundary, median_speed = entropy_on_reference(
-            positions, velocities, paths, n_ref, config)
+            positions, velocities, paths, n_ref, config, zones=zones)
 
     if degenerate is None:
         bounds, minima, threshold = detect_valleys(
@@ -243,8 +244,11 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
             edge_fraction=config.valley_edge_fraction, min_frames=config.valley_min_frames,
             eligible=~boundary)
         bounds, minima, _ = trim_fast_flanks(bounds, minima, median_speed, ~boundary,
-                                             config.valley_fast_speed_fraction, config.valley_min_frames)
-        segs = precise_segments(positions, paths, bounds, config)
+                                             config.valley_fast_speed_fraction, config.valley_min_frames,
+                                             config.precise_max_speed_mps)
+        bounds, minima = slow_enough(bounds, minima, median_speed, ~boundary, config.precise_max_speed_mps,
+                                     config.valley_min_frames)
+        segs = precise_segments(positions, paths, bounds, config, zones=zones)
     else:
         bounds, minima, threshold = np.zeros((0, 2), int), np.zeros(0, int), float("nan")
         segs = [np.zeros((0, 2), int) for _ in positions]

@@ -18,15 +18,19 @@ Pipeline (paper section 3, "Precise-segment detection"):
    variance ... because low entropy can also occur at task start or end").
    Entropy is in nats and can be negative, so weights are *additive*::
 
-       H_w(t) = H(t) + rest_penalty * B(t) * exp(-(v_med(t) / rest_speed)^2)
-                     + var_penalty  * var_v(t) / max_t var_v(t)
+       H_w(t) = H(t) + rest_penalty * B(t) * Z(t) + var_penalty * var_v(t) / max_t var_v(t)
 
-   ``v_med`` is the median over demos of the aligned speed (m/s).  ``B`` is
-   1 only on the *leading and trailing rest* (frames with rest weight at
-   least ``boundary_rest_min_weight`` connected to the first or last
-   reference frame, :func:`boundary_rest_mask`), which are pushed up and
-   excluded from the valley search.  A pause in the MIDDLE of the task is
-   not penalised: demos pause where they have converged (the gripper closing
+   Every demo's *start and end zone* (:func:`end_zones`) is found in its own
+   time: the rest connected to its first / last frame, however long, plus
+   the slow departure or final approach (slower than
+   ``boundary_approach_speed_mps``).  ``Z(t)`` is the share of demos whose
+   frames matched to ``t`` lie in a zone, and ``B`` is 1 only on the
+   *leading and trailing rest* of the reference timeline: the frames,
+   connected to either end, where ``Z >= 0.5`` (:func:`boundary_rest_mask`).
+   They are pushed up and excluded from the valley search, and zone frames
+   are removed from every demo's precise segments, so the rule is the same
+   at both ends and does not depend on how long each demo rests.
+   A pause in the MIDDLE of the task is not penalised: demos pause where they have converged (the gripper closing
    on the object, a peg settling), which is precise manipulation; penalising
    every slow frame wiped out the Lift grasp together with the start/end
    rests.  ``var_v`` is the cross-demo variance of the aligned velocity
@@ -37,19 +41,25 @@ Pipeline (paper section 3, "Precise-segment detection"):
    valley_relative_prominence * (P95 - P5))``, searched on the frames
    between the leading and trailing rest.  The start is closed (frame 0's
    low entropy is the shared home pose, not a convergence), the end is open
-   unless a trailing rest follows (a recording may stop during a placement).
+   (a recording may stop during a placement; the trailing rest itself is
+   not eligible).
    Each valley spans its full width at ``valley_edge_fraction`` of the
    prominence; valleys shorter than ``valley_min_frames`` are dropped;
 5. fast flanks (:func:`trim_fast_flanks`): the ends of a valley where the
-   median speed exceeds ``valley_fast_speed_fraction`` of the task's transit
-   speed are cut, so a fast transport funnelling into a fixed target is not
-   called precise;
-6. each valley ``[a, b)`` maps to demo frames through the warping path
+   median aligned speed ``v_med`` (m/s) exceeds ``valley_fast_speed_fraction``
+   of the task's transit speed, or ``precise_max_speed_mps``, are cut, so a
+   fast transport funnelling into a fixed target is not called precise;
+6. absolute anchor (:func:`slow_enough`): a valley stays only if at least
+   ``valley_min_frames`` of its frames have a median speed at or below
+   ``precise_max_speed_mps``: a task that never slows down has no precise
+   phase, however its entropy dips;
+7. each valley ``[a, b)`` maps to demo frames through the warping path
    (all demo frames matched to a reference index inside it);
-7. spatiotemporal expansion: the mapped segment grows frame by frame while
+8. spatiotemporal expansion: the mapped segment grows frame by frame while
    the demo stays within ``expand_radius_m`` of the positions it visited inside
    the segment (the demo is still "at" the precise spot), at most
-   ``expand_max_frames`` per side.
+   ``expand_max_frames`` per side; the demo's own start/end zone frames are
+   then removed.
 """
 
 from __future__ import annotations
@@ -69,21 +79,52 @@ def rest_weight(median_speed_mps: np.ndarray, rest_speed_mps: float) -> np.ndarr
 def boundary_rest_mask(rest: np.ndarray, min_weight: float) -> np.ndarray:
     """Frames of the leading and trailing rest: runs with ``rest >= min_weight`` touching frame 0 or the last frame.
 
-    A pause in the middle of the timeline (the gripper closing on an object,
-    a peg settling) is NOT in the mask: it happens at a convergence point and
-    is part of precise manipulation.
+    :func:`tsd.detect` passes the share of demos in their :func:`end_zones`
+    with ``min_weight`` 0.5.  A pause in the middle of the timeline (the
+    gripper closing on an object, a peg settling) is NOT in the mask: it
+    happens at a convergence point and is part of precise manipulation.
     """
     rest = np.asarray(rest, float)
     still = np.isfinite(rest) & (rest >= min_weight)
-    mask = np.zeros(len(rest), bool)
-    if not still.any():
-        return mask
-    moving = np.flatnonzero(~still)
-    if len(moving) == 0:  # the demos never move
-        return still
-    mask[:moving[0]] = True
-    mask[moving[-1] + 1:] = True
-    return mask
+    return leading_run(still) | leading_run(still[::-1])[::-1]
+
+
+def end_zones(speed_mps: np.ndarray, rest_speed_mps: float, min_weight: float,
+              approach_speed_mps: float) -> np.ndarray:
+    """One demo's start and end rest with the slow motion out of / into it, in its own time.
+
+    From each end of the demo, the run of frames slower than
+    ``approach_speed_mps`` is a zone if it holds a rest (a frame whose rest
+    weight ``exp(-(v / rest_speed)^2)`` is at least ``min_weight``): the
+    rest, however long, plus the slow departure from it or the slow final
+    approach into it.  A demo that starts or ends moving has no zone there.
+
+    Parameters
+    ----------
+    speed_mps : ndarray, shape (T,)
+        The demo's own speed (m/s).
+
+    Returns
+    -------
+    ndarray of bool, shape (T,)
+    """
+    speed = np.asarray(speed_mps, float)
+    at_rest = rest_weight(speed, rest_speed_mps) >= min_weight
+    slow = at_rest | (speed < approach_speed_mps)
+    zone = np.zeros(len(speed), bool)
+    for run in (leading_run(slow), leading_run(slow[::-1])[::-1]):
+        if (run & at_rest).any():
+            zone |= run
+    return zone
+
+
+def leading_run(mask: np.ndarray) -> np.ndarray:
+    """The run of True values that starts at index 0 (all False if ``mask[0]`` is False)."""
+    mask = np.asarray(mask, bool)
+    off = np.flatnonzero(~mask)
+    out = np.zeros(len(mask), bool)
+    out[:len(mask) if len(off) == 0 else off[0]] = True
+    return out
 
 
 def velocity_variance(aligned_velocity: np.ndarray) -> np.ndarray:
@@ -102,8 +143,9 @@ def weighted_entropy(entropy_nats: np.ndarray, rest: np.ndarray, boundary: np.nd
                      rest_penalty_nats: float, variance_penalty_nats: float) -> np.ndarray:
     """Weighted entropy curve ``H_w`` (nats); see the module docstring for the formula.
 
-    ``rest`` is the rest weight (1), ``boundary`` the leading/trailing rest
-    mask (:func:`boundary_rest_mask`); only those frames get the rest penalty.
+    ``rest`` is the penalty weight in [0, 1] (the share of demos in their end
+    zones), ``boundary`` the leading/trailing rest mask on the reference
+    timeline; only those frames get the rest penalty.
     """
     vmax = float(np.max(velocity_var)) if velocity_var.size else 0.0
     var_norm = velocity_var / vmax if vmax > 0 else np.zeros_like(velocity_var)
@@ -250,8 +292,12 @@ def segments_to_mask(segments: np.ndarray, length: int) -> np.ndarray:
     return mask
 
 
-def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_mask=None):
+def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_mask=None, zones=None):
     """Raw entropy, weighted entropy, rest weight and velocity variance on the reference timeline.
+
+    ``zones``: per-demo :func:`end_zones` masks (computed from the velocities
+    if None).  The leading/trailing rest on the reference timeline is where at
+    least half the demos are in their zones (:func:`boundary_rest_mask`).
 
     Returns
     -------
@@ -275,22 +321,49 @@ def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_
     median_speed = np.median(np.linalg.norm(aligned_vel, axis=2), axis=0)
     var = velocity_variance(aligned_vel)
     rest = rest_weight(median_speed, config.rest_speed_mps)
-    boundary = boundary_rest_mask(rest, config.boundary_rest_min_weight)
-    weighted = weighted_entropy(raw, rest, boundary, var, config.rest_penalty_nats,
+    if zones is None:
+        zones = demo_end_zones(velocities, config)
+    share = np.stack([aligned_mean(z[:, None].astype(float), wp, n_ref)[:, 0] for z, wp in zip(zones, paths)])
+    if demo_mask is not None:
+        share = share[np.asarray(demo_mask, bool)]
+    share = share.mean(axis=0)
+    boundary = boundary_rest_mask(share, 0.5)
+    weighted = weighted_entropy(raw, share, boundary, var, config.rest_penalty_nats,
                                 config.velocity_variance_penalty_nats)
     return raw, weighted, rest, var, aligned, boundary, median_speed
 
 
+def demo_end_zones(velocities, config) -> list:
+    """:func:`end_zones` of every demo from its velocity (T_i, 3) (m/s)."""
+    return [end_zones(np.linalg.norm(v, axis=1), config.rest_speed_mps, config.boundary_rest_min_weight,
+                      config.boundary_approach_speed_mps) for v in velocities]
+
+
+def slow_enough(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray, eligible: np.ndarray,
+                max_speed_mps: float, min_frames: int):
+    """Keep the valleys with at least ``min_frames`` eligible frames whose median speed is <= ``max_speed_mps``.
+
+    The absolute anchor of the precise decision: precise motion is slow in
+    metres per second, not only slower than the rest of the task, so a task
+    whose demos never slow down (all transit) yields no precise valley,
+    however its entropy curve dips.  Returns ``(bounds, minima)``.
+    """
+    speed = np.asarray(median_speed, float)
+    ok = np.asarray(eligible, bool) & np.isfinite(speed) & (speed <= max_speed_mps)
+    keep = [k for k, (a, b) in enumerate(bounds) if int(ok[a:b].sum()) >= min_frames]
+    return bounds[keep].reshape(-1, 2), minima[keep]
+
+
 def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray, eligible: np.ndarray,
-                     fraction: float, min_frames: int):
+                     fraction: float, min_frames: int, max_speed_mps: float = float("inf")):
     """Drop the fast flanks of each valley: precise motion is slow.
 
     A valley's half-prominence width also covers the transit that *funnels*
     into a shared spot (the fast transport towards a fixed bin) and out of
     it.  Frames at either end of a valley whose median aligned speed exceeds
     ``fraction`` times the task's transit speed (the 90th percentile of the
-    median speed over the eligible frames) are removed, from the ends towards
-    the minimum (so a fast stretch *inside* a valley, a quick descent between
+    median speed over the eligible frames), or the absolute ``max_speed_mps``
+    (m/s) if that is lower, are removed, from the ends towards the minimum (so a fast stretch *inside* a valley, a quick descent between
     a hover and a release, stays).  Valleys shorter than ``min_frames``
     afterwards are dropped.
 
@@ -298,9 +371,10 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     """
     speed = np.asarray(median_speed, float)
     ok = np.asarray(eligible, bool) & np.isfinite(speed)
-    if len(bounds) == 0 or not ok.any() or fraction <= 0:
+    if len(bounds) == 0 or not ok.any() or (fraction <= 0 and not np.isfinite(max_speed_mps)):
         return bounds, minima, float("inf")
-    fast = fraction * float(np.percentile(speed[ok], 90))
+    relative = fraction * float(np.percentile(speed[ok], 90)) if fraction > 0 else float("inf")
+    fast = min(relative, max_speed_mps)
     out_b, out_m = [], []
     for (a, b), m in zip(bounds, minima):
         while a < m and speed[a] > fast:
@@ -313,13 +387,23 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     return np.array(out_b, int).reshape(-1, 2), np.array(out_m, int), fast
 
 
-def precise_segments(positions, paths, valley_bounds, config):
-    """Per-demo precise segments (list of (K_i, 2) [start, stop) arrays) from reference valleys."""
+def precise_segments(positions, paths, valley_bounds, config, zones=None):
+    """Per-demo precise segments (list of (K_i, 2) [start, stop) arrays) from reference valleys.
+
+    ``zones``: per-demo :func:`end_zones` masks; their frames are removed from
+    the segments (a demo's own start/end rest is never precise, whatever the
+    reference timeline says).
+    """
     out = []
-    for p, wp in zip(positions, paths):
+    for i, (p, wp) in enumerate(zip(positions, paths)):
         mapped = map_valley_to_demo(valley_bounds, wp)
         grown = [expand_segment(p, a, b, config.expand_radius_m, config.expand_max_frames) for a, b in mapped]
-        out.append(_merge(np.array(grown, int).reshape(-1, 2)))
+        segs = _merge(np.array(grown, int).reshape(-1, 2))
+        if zones is not None and zones[i].any() and len(segs):
+            mask = segments_to_mask(segs, len(p)) & ~zones[i]
+            segs = _runs(mask)
+            segs = segs[segs[:, 1] - segs[:, 0] >= 1]
+        out.append(segs)
     return out
 
 

@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .precise import leading_run
+
 TRANSITIONAL, PRECISE, AGILE, REST = 0, 1, 2, 3
 LABEL_NAMES = {TRANSITIONAL: "transitional", PRECISE: "precise", AGILE: "agile", REST: "rest"}
 
@@ -78,6 +80,16 @@ class PlantedDemos:
     @property
     def rest_masks(self):
         return self.mask(REST)
+
+    @property
+    def start_rest_masks(self):
+        """Rest frames connected to the first frame."""
+        return [leading_run(lab == REST) for lab in self.labels]
+
+    @property
+    def end_rest_masks(self):
+        """Rest frames connected to the last frame."""
+        return [leading_run(lab[::-1] == REST)[::-1] for lab in self.labels]
 
 
 # ---------------------------------------------------------------- geometry
@@ -185,6 +197,48 @@ def _object_spot(nominal, rng):
     return nominal + np.array([rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02), rng.normal(0, 1.5e-3)])
 
 
+def _grasp(pre_grasp, grasp, v_p, rng):
+    """PRECISE descent at ``v_p`` (m/s) and gripper-closing pause, then a transitional lift-off.
+
+    Returns the phases and where the lift-off ends.
+    """
+    descent = _line(pre_grasp, grasp)
+    phases = [(descent, _arc_length(descent)[-1] / v_p, v_p, 0.0, PRECISE)]
+    # the gripper closes: a pause INSIDE the precise phase (not a start/end rest)
+    phases.append((np.array([grasp, grasp]), rng.uniform(0.3, 0.7), 0.0, 0.0, PRECISE))
+    # lift-off: a short straight vertical acceleration, as when clearing a grasp
+    tilt = rng.normal(0, 0.35, 3)  # operators do not lift off identically
+    lift_off = _line(grasp, grasp + 0.03 * _unit(np.array([tilt[0], tilt[1], 1.0])))
+    phases.append((lift_off, _duration_for(lift_off, 0.0, 0.25, 1.0), 0.0, 0.25, TRANSITIONAL))
+    return phases, lift_off[-1]
+
+
+def _obstacle_pass(start, v_fast, rng):
+    """Transitional lift from ``start``, fast straight lead-in, AGILE arc at ``v_fast`` (m/s), lead-out.
+
+    Returns the phases, the end of the lead-out and its heading (unit vector).
+    """
+    # agile arc: counter-clockwise from angle pi, entered moving in -y
+    # operators pass the obstacle at different distances and heights (transit-like spread)
+    centre = OBSTACLE[:2] + rng.normal(0, 0.02, 2)
+    radius = rng.uniform(0.07, 0.11)
+    sweep = np.deg2rad(rng.uniform(180, 240))
+    z = OBSTACLE[2] + rng.normal(0, 0.02)
+    arc = _arc(centre, radius, np.pi, sweep, z)
+    heading_in = np.array([0.0, -1.0, 0.0])
+    lead_start = arc[0] - 0.12 * heading_in
+    lift = _hermite(start, np.array([0, 0, 0.3]), lead_start, 0.3 * heading_in)
+    phases = [(lift, rng.uniform(1.4, 1.8), 0.25, 0.1, TRANSITIONAL)]
+    lead_in = _line(lead_start, arc[0])
+    phases.append((lead_in, _duration_for(lead_in, 0.1, v_fast, 1.0), 0.1, v_fast, TRANSITIONAL))
+    phases.append((arc, _arc_length(arc)[-1] / v_fast, v_fast, v_fast, AGILE))
+    end_angle = np.pi + sweep
+    heading_out = np.array([-np.sin(end_angle), np.cos(end_angle), 0.0])
+    lead_out = _line(arc[-1], arc[-1] + 0.12 * heading_out)
+    phases.append((lead_out, _duration_for(lead_out, v_fast, 0.1, 1.0), v_fast, 0.1, TRANSITIONAL))
+    return phases, lead_out[-1], heading_out
+
+
 def _pick_avoid_place(rng):
     start = HOME + rng.normal(0, [0.03, 0.03, 0.02])
     grasp = _object_spot(GRASP, rng)
@@ -200,34 +254,12 @@ def _pick_avoid_place(rng):
     phases.append((reach, rng.uniform(1.6, 2.2), 0.0, 0.25, TRANSITIONAL))
     brake = _line(brake_from, pre_grasp)
     phases.append((brake, _duration_for(brake, 0.25, v_p, 1.0), 0.25, v_p, TRANSITIONAL))
-    descent = _line(pre_grasp, grasp)
-    phases.append((descent, _arc_length(descent)[-1] / v_p, v_p, 0.0, PRECISE))
-    # the gripper closes: a pause INSIDE the precise phase (not a start/end rest)
-    phases.append((np.array([grasp, grasp]), rng.uniform(0.3, 0.7), 0.0, 0.0, PRECISE))
-    # lift-off: a short straight vertical acceleration, as when clearing a grasp
-    tilt = rng.normal(0, 0.35, 3)  # operators do not lift off identically
-    lift_off = _line(grasp, grasp + 0.03 * _unit(np.array([tilt[0], tilt[1], 1.0])))
-    phases.append((lift_off, _duration_for(lift_off, 0.0, 0.25, 1.0), 0.0, 0.25, TRANSITIONAL))
-    # agile arc: counter-clockwise from angle pi, entered moving in -y
-    # operators pass the obstacle at different distances and heights (transit-like spread)
-    centre = OBSTACLE[:2] + rng.normal(0, 0.02, 2)
-    radius = rng.uniform(0.07, 0.11)
-    sweep = np.deg2rad(rng.uniform(180, 240))
-    z = OBSTACLE[2] + rng.normal(0, 0.02)
-    arc = _arc(centre, radius, np.pi, sweep, z)
-    heading_in = np.array([0.0, -1.0, 0.0])
-    lead_start = arc[0] - 0.12 * heading_in
-    lift = _hermite(lift_off[-1], np.array([0, 0, 0.3]), lead_start, 0.3 * heading_in)
-    phases.append((lift, rng.uniform(1.4, 1.8), 0.25, 0.1, TRANSITIONAL))
-    phases.append((_line(lead_start, arc[0]), _duration_for(_line(lead_start, arc[0]), 0.1, v_fast, 1.0),
-                   0.1, v_fast, TRANSITIONAL))
-    phases.append((arc, _arc_length(arc)[-1] / v_fast, v_fast, v_fast, AGILE))
-    end_angle = np.pi + sweep
-    heading_out = np.array([-np.sin(end_angle), np.cos(end_angle), 0.0])
-    lead_out = _line(arc[-1], arc[-1] + 0.12 * heading_out)
-    phases.append((lead_out, _duration_for(lead_out, v_fast, 0.1, 1.0), v_fast, 0.1, TRANSITIONAL))
+    grasp_phases, lift_off_end = _grasp(pre_grasp, grasp, v_p, rng)
+    phases.extend(grasp_phases)
+    obstacle_phases, lead_out_end, heading_out = _obstacle_pass(lift_off_end, v_fast, rng)
+    phases.extend(obstacle_phases)
     place = PLACE + rng.normal(0, 0.02, 3)
-    move = _hermite(lead_out[-1], 0.2 * heading_out, place, np.array([0.2, 0, 0]))
+    move = _hermite(lead_out_end, 0.2 * heading_out, place, np.array([0.2, 0, 0]))
     v_slow = 0.05
     phases.append((move, rng.uniform(1.3, 1.7), 0.1, v_slow, TRANSITIONAL))
     phases.extend(_tail(place, v_slow, rng, home_end))
@@ -253,7 +285,118 @@ def _all_transitional(rng):
     return phases
 
 
-SCENARIOS = {"pick_avoid_place": _pick_avoid_place, "all_transitional": _all_transitional}
+# ------------------------------------------------- pick-carry-place-return family
+PLACE_FIXTURE = np.array([0.30, 0.25, 0.12])
+# a loop around the workspace, about 13 cm in radius, started and ended at HOME (no sharp turn)
+VIA_POINTS = (np.array([0.52, 0.13, 0.22]), np.array([0.65, 0.0, 0.18]), np.array([0.52, -0.13, 0.24]))
+COMMON_WAYPOINT = np.array([0.612, 0.092, 0.20])  # on the loop between the first two via points
+
+
+def _rest_for(p, seconds):
+    return (np.array([p, p]), float(seconds), 0.0, 0.0, REST)
+
+
+def _homes(rng, shared_home):
+    """Start and end home of one demo: one pose shared within ~2 mm, or spread 3 cm and different."""
+    if shared_home:
+        home = HOME + rng.normal(0, 1e-3, 3)
+        return home, home + rng.normal(0, 5e-4, 3)
+    return HOME + rng.normal(0, 0.03, 3), HOME + np.array([0.0, -0.06, 0.0]) + rng.normal(0, 0.03, 3)
+
+
+def _slow_departure(home, towards, rng):
+    """Leave the home pose slowly (2-4 cm at 3-5 cm/s), then speed up: the mirror of the final approach."""
+    v = rng.uniform(0.03, 0.05)
+    end = home + rng.uniform(0.02, 0.04) * _unit(towards - home)
+    path = _line(home, end)
+    return (path, _duration_for(path, 0.0, v, 1.0), 0.0, v, TRANSITIONAL), end, v
+
+
+def _return_home(start, v_start, home, rng, final_approach_m=(0.03, 0.06)):
+    """Fast return braking short of home (``final_approach_m`` range, m), then a slow final approach
+    (2-4 cm/s) into the end rest."""
+    approach_from = home + rng.uniform(*final_approach_m) * _unit(start - home + rng.normal(0, 0.05, 3))
+    v_slow = rng.uniform(0.02, 0.04)
+    ret = _bulged_line(start, approach_from, rng.uniform(-0.05, 0.05), _perp(rng))
+    phases = [(ret, _fast_duration(ret, v_start, v_slow, rng.uniform(0.3, 0.5)), v_start, v_slow, TRANSITIONAL)]
+    last = _line(approach_from, home)
+    phases.append((last, _duration_for(last, v_slow, 0.0, 1.0), v_slow, 0.0, TRANSITIONAL))
+    return phases
+
+
+def _pick_carry_place_return(rng, start_rest_s=(0.6, 1.2), end_rest_s=(0.6, 1.2), shared_home=True,
+                             final_approach_m=(0.03, 0.06)):
+    """Pick (precise, object spread +-2 cm), carry past an obstacle (agile), place at a fixture
+    (precise, spread +-4 mm: a shallower spread, so a deeper valley), return home."""
+    start, home_end = _homes(rng, shared_home)
+    grasp = _object_spot(GRASP, rng)
+    pre_grasp = grasp + np.array([0, 0, 0.05]) + rng.normal(0, 7e-4, 3)
+    phases = [_rest_for(start, rng.uniform(*start_rest_s))]
+    dep, p0, v0 = _slow_departure(start, pre_grasp, rng)
+    phases.append(dep)
+    brake_from = pre_grasp + 0.03 * _unit(p0 - pre_grasp)
+    reach = _bulged_line(p0, brake_from, rng.uniform(-0.08, 0.08), _perp(rng))
+    reach_s = min(rng.uniform(1.6, 2.2), _duration_for(reach, v0, 0.25, 1.0))
+    phases.append((reach, reach_s, v0, 0.25, TRANSITIONAL))
+    v_p = rng.uniform(0.02, 0.03)
+    brake = _line(brake_from, pre_grasp)
+    phases.append((brake, _duration_for(brake, 0.25, v_p, 1.0), 0.25, v_p, TRANSITIONAL))
+    grasp_phases, lift_off_end = _grasp(pre_grasp, grasp, v_p, rng)
+    phases.extend(grasp_phases)
+    obstacle_phases, lead_out_end, heading_out = _obstacle_pass(lift_off_end, rng.uniform(0.55, 0.65), rng)
+    phases.extend(obstacle_phases)
+    place = PLACE_FIXTURE + np.array([rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004), rng.normal(0, 1e-3)])
+    above_place = place + np.array([0, 0, rng.uniform(0.03, 0.05)]) + rng.normal(0, 1e-3, 3)
+    v_l = rng.uniform(0.02, 0.035)
+    move = _hermite(lead_out_end, 0.2 * heading_out, above_place, np.array([0, 0, -v_l]))
+    phases.append((move, rng.uniform(1.3, 1.7), 0.1, v_l, TRANSITIONAL))
+    lower = _line(above_place, place)
+    phases.append((lower, _arc_length(lower)[-1] / v_l, v_l, 0.0, PRECISE))
+    phases.append((np.array([place, place]), rng.uniform(0.3, 0.6), 0.0, 0.0, PRECISE))
+    leave = _line(place, place + np.array([0, 0, 0.04]) + rng.normal(0, 0.01, 3))
+    phases.append((leave, _duration_for(leave, 0.0, 0.2, 1.0), 0.0, 0.2, TRANSITIONAL))
+    phases.extend(_return_home(leave[-1], 0.2, home_end, rng, final_approach_m))
+    phases.append(_rest_for(home_end, rng.uniform(*end_rest_s)))
+    return phases
+
+
+def _via_transit(rng, via_spread_m=(0.01, 0.02, 0.05), common_waypoint=False,
+                 start_rest_s=(0.6, 1.2), end_rest_s=(0.6, 1.2), shared_home=True,
+                 final_approach_m=(0.03, 0.06)):
+    """All-transit control: home -> via points -> home, every via point passed at 0.1-0.2 m/s.
+
+    ``via_spread_m``: per-axis standard deviation (m) across demos of each via point.
+    ``common_waypoint``: one extra via point shared within 1 mm, passed at 0.15-0.3 m/s
+    (every demo goes through the same spot, fast: consistent but not slow).
+    """
+    start, home_end = _homes(rng, shared_home)
+    vias = [VIA_POINTS[k % len(VIA_POINTS)] + rng.normal(0, s, 3) for k, s in enumerate(via_spread_m)]
+    if common_waypoint:
+        vias.insert(1, COMMON_WAYPOINT + rng.normal(0, 5e-4, 3))
+    phases = [_rest_for(start, rng.uniform(*start_rest_s))]
+    dep, p, v = _slow_departure(start, vias[0], rng)
+    phases.append(dep)
+    approach_from = home_end + rng.uniform(*final_approach_m) * _unit(vias[-1] - home_end)
+    knots = [p, *vias, approach_from]
+    # unit tangents of a Catmull-Rom spline, scaled per leg to its chord: smooth turns, no cusps
+    directions = [_unit(knots[1] - knots[0])] + [_unit(knots[k + 1] - knots[k - 1])
+                                                 for k in range(1, len(knots) - 1)]
+    directions.append(_unit(knots[-1] - knots[-2]))
+    speeds = [v] + [rng.uniform(0.15, 0.3) if (common_waypoint and k == 1) else rng.uniform(0.1, 0.2)
+                    for k in range(len(vias))] + [rng.uniform(0.02, 0.04)]
+    for k in range(len(knots) - 1):
+        chord = np.linalg.norm(knots[k + 1] - knots[k])
+        leg = _hermite(knots[k], chord * directions[k], knots[k + 1], chord * directions[k + 1])
+        phases.append((leg, _fast_duration(leg, speeds[k], speeds[k + 1], rng.uniform(0.25, 0.35)),
+                       speeds[k], speeds[k + 1], TRANSITIONAL))
+    last = _line(approach_from, home_end)
+    phases.append((last, _duration_for(last, speeds[-1], 0.0, 1.0), speeds[-1], 0.0, TRANSITIONAL))
+    phases.append(_rest_for(home_end, rng.uniform(*end_rest_s)))
+    return phases
+
+
+SCENARIOS = {"pick_avoid_place": _pick_avoid_place, "all_transitional": _all_transitional,
+             "pick_carry_place_return": _pick_carry_place_return, "via_transit": _via_transit}
 
 
 def _orientations(n_frames, rng):
@@ -264,12 +407,12 @@ def _orientations(n_frames, rng):
 
 
 def make_demos(scenario: str = "pick_avoid_place", n_demos: int = 50, hz: float = 20.0, seed: int = 0,
-               noise_m: float = 2e-4) -> PlantedDemos:
+               noise_m: float = 2e-4, **options) -> PlantedDemos:
     """Generate a planted demonstration set.
 
     Parameters
     ----------
-    scenario : {"pick_avoid_place", "all_transitional"}
+    scenario : {"pick_avoid_place", "all_transitional", "pick_carry_place_return", "via_transit"}
     n_demos : int
     hz : float
         Sampling rate (Hz).
@@ -277,13 +420,21 @@ def make_demos(scenario: str = "pick_avoid_place", n_demos: int = 50, hz: float 
         Seed of the numpy Generator (deterministic output).
     noise_m : float
         Standard deviation (m) of white position noise per axis and frame.
+    **options
+        Keyword arguments of the scenario: ``start_rest_s`` / ``end_rest_s``
+        ((low, high) rest duration range, s), ``final_approach_m`` ((low, high)
+        length of the slow final approach into the end rest, m) and
+        ``shared_home`` (bool) for
+        "pick_carry_place_return" and "via_transit"; ``via_spread_m`` (per-axis
+        spread of each via point, m) and ``common_waypoint`` (bool) for
+        "via_transit".
     """
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; choose from {sorted(SCENARIOS)}")
     rng = np.random.default_rng(seed)
     positions, orientations, labels = [], [], []
     for _ in range(n_demos):
-        pos, lab = _render(SCENARIOS[scenario](rng), hz)
+        pos, lab = _render(SCENARIOS[scenario](rng, **options), hz)
         pos = pos + rng.normal(0, noise_m, pos.shape)
         positions.append(pos)
         labels.append(lab)

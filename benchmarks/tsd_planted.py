@@ -7,12 +7,13 @@ Cases (generator: tsd.synthetic.make_demos):
 * pick-and-place family: "pick_carry_place_return" (start rest, slow departure, pick,
   carry past an obstacle, place at a fixture, return, slow final approach, end rest) with
   a shared home pose, long rests of lengths varying 0.2-4 s between demos, short rests
-  (0.1-0.3 s), homes not shared, a quick final settle (0.5-1.5 cm); and the older
-  "pick_avoid_place";
+  (0.1-0.3 s), homes not shared, a quick final settle (0.5-1.5 cm), a gap shared within
+  1 mm threaded at 0.12-0.2 m/s on the way to the placement; and the older "pick_avoid_place";
 * controls without precise or agile phases: "via_transit" (home -> via points varying
   0.5, 2 and 5 cm between demos, passed at 0.1-0.2 m/s -> home), the same through one
-  common waypoint passed at 0.15-0.3 m/s, and "all_transitional" (a pause at an
-  unconverged via point).
+  common waypoint passed at 0.15-0.3 m/s, "crossing" (fast straight moves from different
+  directions through one point shared within 1 mm, passed at 0.1-0.2 m/s) and
+  "all_transitional" (a pause at an unconverged via point).
 
 Floors: pick-and-place family precise and agile F1 >= 0.85, start-rest and end-rest frames
 flagged (precise or agile) <= 5 % each; controls <= 5 % of all frames flagged.  Exit status 1
@@ -36,6 +37,7 @@ PICK_AND_PLACE = (
     ("short rests", "pick_carry_place_return", dict(start_rest_s=(0.1, 0.3), end_rest_s=(0.1, 0.3))),
     ("homes not shared", "pick_carry_place_return", dict(shared_home=False, **LONG_RESTS)),
     ("quick settle", "pick_carry_place_return", dict(final_approach_m=(0.005, 0.015), **LONG_RESTS)),
+    ("gap at speed", "pick_carry_place_return", dict(common_waypoint=True)),
     ("pick_avoid_place", "pick_avoid_place", {}),
 )
 CONTROLS = (
@@ -43,6 +45,7 @@ CONTROLS = (
     ("common waypoint", "via_transit", dict(via_spread_m=(0.01, 0.03, 0.02), common_waypoint=True,
                                             **LONG_RESTS)),
     ("via, not shared", "via_transit", dict(via_spread_m=(0.005, 0.02, 0.05), shared_home=False)),
+    ("crossing at speed", "crossing", {}),
     ("all_transitional", "all_transitional", {}),
 )
 

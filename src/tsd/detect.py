@@ -242,10 +242,10 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
             weighted, min_prominence_nats=config.valley_min_prominence_nats,
             relative_prominence=config.valley_relative_prominence,
             edge_fraction=config.valley_edge_fraction, min_frames=config.valley_min_frames,
-            eligible=~boundary)
+            eligible=~boundary, slow=median_speed <= config.precise_max_speed_mps)
         bounds, minima, _ = trim_fast_flanks(bounds, minima, median_speed, ~boundary,
                                              config.valley_fast_speed_fraction, config.valley_min_frames,
-                                             config.precise_max_speed_mps)
+                                             config.precise_max_speed_mps, curve=weighted)
         bounds, minima = slow_enough(bounds, minima, median_speed, ~boundary, config.precise_max_speed_mps,
                                      config.valley_min_frames)
         segs = precise_segments(positions, paths, bounds, config, zones=zones)

@@ -171,7 +171,8 @@ def required_prominence(curve: np.ndarray, eligible: np.ndarray, min_prominence_
 
 
 def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_prominence: float,
-                   edge_fraction: float, min_frames: int, eligible: np.ndarray | None = None):
+                   edge_fraction: float, min_frames: int, eligible: np.ndarray | None = None,
+                   slow: np.ndarray | None = None):
     """Adaptive low-entropy valleys of a curve: minima by topographic prominence.
 
     A valley is a local minimum of ``curve`` whose *prominence* -- how far the
@@ -227,16 +228,28 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
     if len(idx) < 3:
         return empty
     first, stop = int(idx[0]), int(idx[-1]) + 1
-    need = required_prominence(curve, eligible, min_prominence_nats, relative_prominence)
+    scale = eligible if slow is None else eligible & np.asarray(slow, bool)
+    need = required_prominence(curve, scale if scale.any() else eligible, min_prominence_nats,
+                               relative_prominence)
     span = curve[first:stop]
     top = float(np.max(span[np.isfinite(span)]))
     neg = -np.where(np.isfinite(span), span, top)  # a NaN inside the span counts as high entropy
     # After the span the curve "climbs" above everything (open end).
     neg = np.concatenate([neg, [-(top + 10.0 * need + 1.0)]])
-    peaks, props = find_peaks(neg, prominence=(None, None))
-    inside = peaks < len(span)
-    peaks = peaks[inside]
-    prom, lb, rb = (props["prominences"][inside], props["left_bases"][inside], props["right_bases"][inside])
+    if slow is None:
+        peaks, props = find_peaks(neg, prominence=(None, None))
+        inside = peaks < len(span)
+        peaks = peaks[inside]
+        prom, lb, rb = (props["prominences"][inside], props["left_bases"][inside], props["right_bases"][inside])
+    else:
+        # candidate minima: the lowest frames of the slow stretches (a slow frame next to a fast
+        # one counts as a minimum when it is the low end of its stretch)
+        lower_ok = np.concatenate([np.asarray(slow, bool)[first:stop], [False]])
+        walled = np.concatenate([[-np.inf], np.where(lower_ok, neg, -np.inf), [-np.inf]])
+        peaks, _ = find_peaks(walled)
+        peaks = peaks - 1
+        peaks = peaks[peaks < len(span)]
+        prom, lb, rb = _prominence_against(neg, peaks, lower_ok)
     if len(peaks) == 0:
         return empty[0], empty[1], top - need
     best = int(np.argmax(prom))
@@ -261,6 +274,29 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
     keep = [i for i, (a, b) in enumerate(bounds) if b - a >= min_frames]
     return (np.array([bounds[i] for i in keep], int).reshape(-1, 2),
             np.array([minima[i] for i in keep], int), threshold)
+
+
+def _prominence_against(neg: np.ndarray, peaks: np.ndarray, lower_ok: np.ndarray):
+    """Topographic prominence of ``peaks`` of ``neg`` where only ``lower_ok`` points count as higher ground.
+
+    As ``scipy.signal.peak_prominences``, except that the search on each side
+    stops at the first point that is higher than the peak AND ``lower_ok``
+    (for :func:`detect_valleys`: slow).  Returns ``(prominences, left_bases,
+    right_bases)``.
+    """
+    prom = np.zeros(len(peaks))
+    left_bases = np.zeros(len(peaks), int)
+    right_bases = np.zeros(len(peaks), int)
+    higher_ok = lower_ok.copy()
+    for k, p in enumerate(peaks):
+        stop_at = np.flatnonzero(higher_ok & (neg > neg[p]))
+        before, after = stop_at[stop_at < p], stop_at[stop_at > p]
+        lo = before[-1] + 1 if len(before) else 0
+        hi = after[0] if len(after) else len(neg)
+        left_bases[k] = lo + int(np.argmin(neg[lo:p + 1]))
+        right_bases[k] = p + int(np.argmin(neg[p:hi]))
+        prom[k] = neg[p] - max(neg[left_bases[k]], neg[right_bases[k]])
+    return prom, left_bases, right_bases
 
 
 def map_valley_to_demo(bounds: np.ndarray, path: np.ndarray) -> np.ndarray:
@@ -355,7 +391,8 @@ def slow_enough(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray
 
 
 def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray, eligible: np.ndarray,
-                     fraction: float, min_frames: int, max_speed_mps: float = float("inf")):
+                     fraction: float, min_frames: int, max_speed_mps: float = float("inf"),
+                     curve: np.ndarray | None = None):
     """Drop the fast flanks of each valley: precise motion is slow.
 
     A valley's half-prominence width also covers the transit that *funnels*
@@ -363,9 +400,13 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     it.  Frames at either end of a valley whose median aligned speed exceeds
     ``fraction`` times the task's transit speed (the 90th percentile of the
     median speed over the eligible frames), or the absolute ``max_speed_mps``
-    (m/s) if that is lower, are removed, from the ends towards the minimum (so a fast stretch *inside* a valley, a quick descent between
-    a hover and a release, stays).  Valleys shorter than ``min_frames``
-    afterwards are dropped.
+    (m/s) if that is lower, are removed, from each end up to its first slow
+    frame, past the minimum if need be: a fast stretch *between* slow frames
+    (a quick descent between a hover and a release) stays, a fast pass
+    through a shared spot next to a slow phase does not.  Valleys shorter
+    than ``min_frames`` afterwards are dropped; a minimum cut off moves to
+    the lowest remaining frame of ``curve`` (or the nearest remaining frame
+    if no curve is given).
 
     Returns ``(bounds, minima, fast_speed_mps)``.
     """
@@ -377,11 +418,13 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     fast = min(relative, max_speed_mps)
     out_b, out_m = [], []
     for (a, b), m in zip(bounds, minima):
-        while a < m and speed[a] > fast:
+        while a < b and speed[a] > fast:
             a += 1
-        while b - 1 > m and speed[b - 1] > fast:
+        while b > a and speed[b - 1] > fast:
             b -= 1
         if b - a >= min_frames:
+            if not a <= m < b:
+                m = a + int(np.nanargmin(curve[a:b])) if curve is not None else min(max(m, a), b - 1)
             out_b.append((a, b))
             out_m.append(m)
     return np.array(out_b, int).reshape(-1, 2), np.array(out_m, int), fast

@@ -289,6 +289,7 @@ def _all_transitional(rng):
 PLACE_FIXTURE = np.array([0.30, 0.25, 0.12])
 # a loop around the workspace, about 13 cm in radius, started and ended at HOME (no sharp turn)
 VIA_POINTS = (np.array([0.52, 0.13, 0.22]), np.array([0.65, 0.0, 0.18]), np.array([0.52, -0.13, 0.24]))
+GAP_WAYPOINT = np.array([0.36, 0.02, 0.22])  # between the obstacle and the placement fixture
 COMMON_WAYPOINT = np.array([0.612, 0.092, 0.20])  # on the loop between the first two via points
 
 
@@ -325,7 +326,7 @@ def _return_home(start, v_start, home, rng, final_approach_m=(0.03, 0.06)):
 
 
 def _pick_carry_place_return(rng, start_rest_s=(0.6, 1.2), end_rest_s=(0.6, 1.2), shared_home=True,
-                             final_approach_m=(0.03, 0.06)):
+                             final_approach_m=(0.03, 0.06), common_waypoint=False):
     """Pick (precise, object spread +-2 cm), carry past an obstacle (agile), place at a fixture
     (precise, spread +-4 mm: a shallower spread, so a deeper valley), return home."""
     start, home_end = _homes(rng, shared_home)
@@ -348,8 +349,18 @@ def _pick_carry_place_return(rng, start_rest_s=(0.6, 1.2), end_rest_s=(0.6, 1.2)
     place = PLACE_FIXTURE + np.array([rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004), rng.normal(0, 1e-3)])
     above_place = place + np.array([0, 0, rng.uniform(0.03, 0.05)]) + rng.normal(0, 1e-3, 3)
     v_l = rng.uniform(0.02, 0.035)
+    if common_waypoint:
+        # every demo threads the same gap (within 1 mm) at 0.12-0.2 m/s: consistent, not slow
+        gap, v_gap = GAP_WAYPOINT + rng.normal(0, 5e-4, 3), rng.uniform(0.12, 0.2)
+        heading_gap = _unit(above_place - lead_out_end)
+        chord = np.linalg.norm(gap - lead_out_end)
+        to_gap = _hermite(lead_out_end, chord * heading_out, gap, chord * heading_gap)
+        phases.append((to_gap, _duration_for(to_gap, 0.1, v_gap, 1.0), 0.1, v_gap, TRANSITIONAL))
+        lead_out_end, heading_out, v_move = gap, heading_gap, v_gap
+    else:
+        v_move = 0.1
     move = _hermite(lead_out_end, 0.2 * heading_out, above_place, np.array([0, 0, -v_l]))
-    phases.append((move, rng.uniform(1.3, 1.7), 0.1, v_l, TRANSITIONAL))
+    phases.append((move, rng.uniform(1.3, 1.7), v_move, v_l, TRANSITIONAL))
     lower = _line(above_place, place)
     phases.append((lower, _arc_length(lower)[-1] / v_l, v_l, 0.0, PRECISE))
     phases.append((np.array([place, place]), rng.uniform(0.3, 0.6), 0.0, 0.0, PRECISE))
@@ -395,8 +406,29 @@ def _via_transit(rng, via_spread_m=(0.01, 0.02, 0.05), common_waypoint=False,
     return phases
 
 
+def _crossing(rng, crossing_speed_mps=(0.1, 0.2)):
+    """Control: straight fast moves (peak 0.5-0.6 m/s) that all pass one point (within 1 mm) at 0.1-0.2 m/s.
+
+    Each demo comes from its own direction (start and end spread over +-12 cm)
+    and goes straight on through the shared point: the spread across demos
+    shrinks from centimetres to a millimetre there, but nobody slows down to
+    precision speed.  No rest is shared, nothing is precise or agile.
+    """
+    centre = COMMON_WAYPOINT + rng.normal(0, 5e-4, 3)
+    direction = _unit(np.array([1.0, 0.0, 0.0]) + rng.normal(0, 0.5, 3))
+    start = centre - rng.uniform(0.2, 0.3) * direction
+    end = centre + rng.uniform(0.2, 0.3) * direction
+    v_c = rng.uniform(*crossing_speed_mps)
+    into, out = _line(start, centre), _line(centre, end)
+    return [_rest_for(start, rng.uniform(0.5, 1.0)),
+            (into, _fast_duration(into, 0.0, v_c, rng.uniform(0.5, 0.6)), 0.0, v_c, TRANSITIONAL),
+            (out, _fast_duration(out, v_c, 0.0, rng.uniform(0.5, 0.6)), v_c, 0.0, TRANSITIONAL),
+            _rest_for(end, rng.uniform(0.5, 1.0))]
+
+
 SCENARIOS = {"pick_avoid_place": _pick_avoid_place, "all_transitional": _all_transitional,
-             "pick_carry_place_return": _pick_carry_place_return, "via_transit": _via_transit}
+             "pick_carry_place_return": _pick_carry_place_return, "via_transit": _via_transit,
+             "crossing": _crossing}
 
 
 def _orientations(n_frames, rng):

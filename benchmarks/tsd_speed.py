@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/tsd_speed.py [--quick]
 
-Prints JIT warm-up, detect time on 200 demos x 300 frames (goal <= 0.5 s),
+Prints JIT warm-up, detect time on 200 demos x 300 frames (goal <= 0.3 s),
 DTW ns per band cell (goal <= 10 ns), and scaling with demos and length.
 """
 
@@ -60,7 +60,7 @@ def main():
 
     demos = demo_set(200, 300)
     elapsed = best_of(lambda: tsd.detect(demos), 3)
-    print(f"tsd.detect, 200 demos x 300 frames: {elapsed:.3f} s (best of 3; goal <= 0.5 s)")
+    print(f"tsd.detect, 200 demos x 300 frames: {elapsed:.3f} s (best of 3; goal <= 0.3 s)")
 
     rng = np.random.default_rng(0)
     x, y = rng.normal(size=(300, 3)), rng.normal(size=(330, 3))

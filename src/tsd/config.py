@@ -105,7 +105,8 @@ class TSDConfig:
         Default 1.5.
     valley_relative_prominence : float
         A valley's prominence must also reach this fraction of the weighted
-        curve's robust range (P95 - P5 over non-rest frames): adapts the rule
+        curve's robust range (P95 - P5 over the slow frames outside the
+        leading and trailing rest, see ``precise_max_speed_mps``): adapts the rule
         to the curve, so that a task with a deep convergence does not report
         its wiggles.  Default 0.3.
     valley_edge_fraction : float
@@ -113,17 +114,20 @@ class TSDConfig:
         this fraction of the valley's prominence (0.5 is the full width at
         half prominence).  Default 0.5.
     valley_fast_speed_fraction : float
-        Precise motion is slow: the ends of a valley are trimmed (towards its
-        minimum) while the median aligned speed exceeds this fraction of the
-        task's transit speed (90th percentile of the median speed), so a fast
-        transport funnelling into a shared spot is not precise.  0 disables.
-        Default 0.4.
+        Precise motion is slow: the ends of a valley are trimmed while the
+        median aligned speed exceeds this fraction of the task's transit
+        speed (90th percentile of the median speed) or
+        ``precise_max_speed_mps``, whichever is lower, so a fast transport
+        funnelling into a shared spot is not precise.  0 leaves only the
+        absolute speed.  Default 0.4.
     precise_max_speed_mps : float
-        Absolute anchor of the precise decision (m/s): a valley's ends are
-        trimmed (towards its minimum) while the median aligned speed exceeds
-        this, and a valley is precise only if at least ``valley_min_frames``
-        of its frames (outside the leading and trailing rest) are at or below
-        it.  The valley rule is relative (a dip of the task's own curve)
+        Absolute anchor of the precise decision (m/s), on the median aligned
+        speed: only frames at or below it ("slow") can be a valley's minimum
+        or the lower ground that bounds its prominence, and set the robust
+        range of ``valley_relative_prominence``; a valley's ends are trimmed
+        to its first and last slow frame; a valley is precise only if at
+        least ``valley_min_frames`` of its frames (outside the leading and
+        trailing rest) are slow.  The valley rule is relative (a dip of the task's own curve)
         and finds dips in any task; precise motion is also slow in absolute
         terms.  Default 0.05: precise phases run at 0-5 cm/s (planted
         descents and placements 2-3.5 cm/s; the scripted Lift, Can and Square

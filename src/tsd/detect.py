@@ -233,7 +233,7 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
         rest = np.full(n_ref, np.nan)
     else:
         velocities = [a["velocity"] for a in agile]
-        zones = demo_end_zones(velocities, config)
+        zones = demo_end_zones([a["speed"] for a in agile], config)
         raw, weighted, rest, var, _, boundary, median_speed = entropy_on_reference(
             positions, velocities, paths, n_ref, config, zones=zones)
 

@@ -36,10 +36,12 @@ Pipeline (paper section 3, "Precise-segment detection"):
    rests.  ``var_v`` is the cross-demo variance of the aligned velocity
    (m^2/s^2, trace of the covariance): a precise phase is executed the same
    way by everyone;
-4. valleys (:func:`detect_valleys`): local minima of ``H_w`` whose
-   topographic prominence reaches ``max(valley_min_prominence_nats,
-   valley_relative_prominence * (P95 - P5))``, searched on the frames
-   between the leading and trailing rest.  The start is closed (frame 0's
+4. valleys (:func:`detect_valleys`): slow local minima of ``H_w`` whose
+   topographic prominence (against slow lower ground only) reaches
+   ``max(valley_min_prominence_nats, valley_relative_prominence * (P95 -
+   P5))`` (range over slow frames), searched on the frames between the
+   leading and trailing rest; "slow" is a median aligned speed at most
+   ``precise_max_speed_mps``.  The start is closed (frame 0's
    low entropy is the shared home pose, not a convergence), the end is open
    (a recording may stop during a placement; the trailing rest itself is
    not eligible).
@@ -49,10 +51,10 @@ Pipeline (paper section 3, "Precise-segment detection"):
    median aligned speed ``v_med`` (m/s) exceeds ``valley_fast_speed_fraction``
    of the task's transit speed, or ``precise_max_speed_mps``, are cut, so a
    fast transport funnelling into a fixed target is not called precise;
-6. absolute anchor (:func:`slow_enough`): a valley stays only if at least
-   ``valley_min_frames`` of its frames have a median speed at or below
-   ``precise_max_speed_mps``: a task that never slows down has no precise
-   phase, however its entropy dips;
+6. absolute anchor (:func:`slow_enough`, with steps 4 and 5): a valley
+   stays only if at least ``valley_min_frames`` of its frames have a median
+   speed at or below ``precise_max_speed_mps``: a task that never slows
+   down has no precise phase, however its entropy dips;
 7. each valley ``[a, b)`` maps to demo frames through the warping path
    (all demo frames matched to a reference index inside it);
 8. spatiotemporal expansion: the mapped segment grows frame by frame while
@@ -109,12 +111,16 @@ def end_zones(speed_mps: np.ndarray, rest_speed_mps: float, min_weight: float,
     ndarray of bool, shape (T,)
     """
     speed = np.asarray(speed_mps, float)
-    at_rest = rest_weight(speed, rest_speed_mps) >= min_weight
-    slow = at_rest | (speed < approach_speed_mps)
-    zone = np.zeros(len(speed), bool)
-    for run in (leading_run(slow), leading_run(slow[::-1])[::-1]):
-        if (run & at_rest).any():
-            zone |= run
+    rest_max = rest_speed_mps * np.sqrt(-np.log(min_weight))  # rest weight >= min_weight
+    slow = (speed <= rest_max) | (speed < approach_speed_mps)
+    n = len(speed)
+    zone = np.zeros(n, bool)
+    head = int(np.argmin(slow)) if not slow.all() else n     # frames [0, head) are slow
+    tail = int(np.argmin(slow[::-1])) if not slow.all() else n
+    if head and speed[:head].min() <= rest_max:
+        zone[:head] = True
+    if tail and speed[n - tail:].min() <= rest_max:
+        zone[n - tail:] = True
     return zone
 
 
@@ -199,6 +205,17 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
       not eligible. (A closed end lost Square's insertion -- the deepest dip
       of its curve -- on 100 scripted demos: the span stops at the trailing
       rest, so the dip had no climb on its right.)
+
+    ``slow`` (bool per frame, optional; :func:`tsd.detect` passes the frames
+    whose median speed is at most ``precise_max_speed_mps``): only slow
+    frames can be a valley's minimum (the lowest frame of a slow stretch
+    counts, also where the curve goes on falling into a fast stretch), only
+    slow frames count as the lower ground that ends a climb, and the robust
+    range is taken over slow frames.  A consistent fast passage (the lift
+    after a grasp, a shared gap) then neither is a valley nor takes the
+    prominence of the slow phase next to it, while a fast stretch between
+    slow frames (a quick lowering between a hover and a release) still lies
+    inside the valley's width.
 
     Each valley spans the frames around its minimum where the curve stays
     below ``min + edge_fraction * prominence`` (full width at half prominence
@@ -312,12 +329,16 @@ def map_valley_to_demo(bounds: np.ndarray, path: np.ndarray) -> np.ndarray:
 def expand_segment(positions: np.ndarray, start: int, stop: int, radius_m: float, max_frames: int):
     """Grow ``[start, stop)`` while the demo stays within ``radius_m`` of the segment's positions."""
     tree = cKDTree(positions[start:stop])
-    a, b = start, stop
-    while a > 0 and start - a < max_frames and tree.query(positions[a - 1])[0] <= radius_m:
-        a -= 1
-    while b < len(positions) and b - stop < max_frames and tree.query(positions[b])[0] <= radius_m:
-        b += 1
-    return a, b
+    before = positions[max(0, start - max_frames):start][::-1]   # nearest frame first
+    after = positions[stop:stop + max_frames]
+    grow = []
+    for frames in (before, after):
+        if len(frames) == 0:
+            grow.append(0)
+            continue
+        far = tree.query(frames)[0] > radius_m
+        grow.append(int(np.argmax(far)) if far.any() else len(frames))
+    return start - grow[0], stop + grow[1]
 
 
 def segments_to_mask(segments: np.ndarray, length: int) -> np.ndarray:
@@ -358,7 +379,7 @@ def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_
     var = velocity_variance(aligned_vel)
     rest = rest_weight(median_speed, config.rest_speed_mps)
     if zones is None:
-        zones = demo_end_zones(velocities, config)
+        zones = demo_end_zones([np.linalg.norm(v, axis=1) for v in velocities], config)
     share = np.stack([aligned_mean(z[:, None].astype(float), wp, n_ref)[:, 0] for z, wp in zip(zones, paths)])
     if demo_mask is not None:
         share = share[np.asarray(demo_mask, bool)]
@@ -369,10 +390,10 @@ def entropy_on_reference(positions, velocities, paths, n_ref: int, config, demo_
     return raw, weighted, rest, var, aligned, boundary, median_speed
 
 
-def demo_end_zones(velocities, config) -> list:
-    """:func:`end_zones` of every demo from its velocity (T_i, 3) (m/s)."""
-    return [end_zones(np.linalg.norm(v, axis=1), config.rest_speed_mps, config.boundary_rest_min_weight,
-                      config.boundary_approach_speed_mps) for v in velocities]
+def demo_end_zones(speeds, config) -> list:
+    """:func:`end_zones` of every demo from its speed (T_i,) (m/s)."""
+    return [end_zones(v, config.rest_speed_mps, config.boundary_rest_min_weight,
+                      config.boundary_approach_speed_mps) for v in speeds]
 
 
 def slow_enough(bounds: np.ndarray, minima: np.ndarray, median_speed: np.ndarray, eligible: np.ndarray,

@@ -55,7 +55,7 @@ def test_precise_phases_of_different_depths_are_both_found(pick):
 
 def test_no_precise_frame_in_a_demos_own_start_or_end_zone(pick):
     demos, sal = pick
-    zones = demo_end_zones([np.gradient(p, 1 / demos.hz, axis=0) for p in demos.positions], sal.config)
+    zones = demo_end_zones(sal.speed, sal.config)
     assert sum(z.sum() for z in zones) > 0.2 * sum(map(len, zones))   # rests plus slow approaches
     assert not any((z & p).any() for z, p in zip(zones, sal.precise))
 

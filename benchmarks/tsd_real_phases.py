@@ -7,7 +7,7 @@ Phases come from each demo's own recording (no detector output is used):
 * start rest / end rest: frames connected to the first / last frame where the
   end-effector speed stays below ``--rest-speed`` (m/s);
 * grasp: from 2 s before the gripper's first close command to 0.5 s after it;
-* placement: from 2 s before the first open command after the grasp to 0.5 s after it
+* placement: from 3 s before the first open command after the grasp to 0.5 s after it
   (Can: lowering into the bin; Square: centring over the peg and insertion);
 * transit: every other frame.
 
@@ -44,7 +44,7 @@ def phase_labels(positions: np.ndarray, gripper: np.ndarray, hz: float, rest_spe
         opens = np.flatnonzero((gripper[c + 1:] < 0) & (gripper[c:-1] >= 0)) + c + 1
         if len(opens):
             o = int(opens[0])
-            labels[max(0, o - int(2.0 * hz)):o + int(0.5 * hz)] = "placement"
+            labels[max(0, o - int(3.0 * hz)):o + int(0.5 * hz)] = "placement"
         labels[max(0, c - int(2.0 * hz)):c + int(0.5 * hz)] = "grasp"
     still = speed < rest_speed
     labels[:connected_from_end(still)] = "start rest"

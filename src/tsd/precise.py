@@ -424,7 +424,10 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     (m/s) if that is lower, are removed, from each end up to its first slow
     frame, past the minimum if need be: a fast stretch *between* slow frames
     (a quick descent between a hover and a release) stays, a fast pass
-    through a shared spot next to a slow phase does not.  Valleys shorter
+    through a shared spot next to a slow phase does not.  An end that runs
+    into a non-eligible frame (the leading or trailing rest) is not trimmed:
+    the rest brackets it like a slow frame (Square: centring over the peg,
+    the push down the peg, then the release that ends the recording).  Valleys shorter
     than ``min_frames`` afterwards are dropped; a minimum cut off moves to
     the lowest remaining frame of ``curve`` (or the nearest remaining frame
     if no curve is given).
@@ -438,11 +441,16 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     relative = fraction * float(np.percentile(speed[ok], 90)) if fraction > 0 else float("inf")
     fast = min(relative, max_speed_mps)
     out_b, out_m = [], []
+    eligible = np.asarray(eligible, bool)
+    n = len(speed)
     for (a, b), m in zip(bounds, minima):
-        while a < b and speed[a] > fast:
-            a += 1
-        while b > a and speed[b - 1] > fast:
-            b -= 1
+        # an end that runs into the leading / trailing rest is bracketed by it, as by a slow frame
+        if not (a > 0 and not eligible[a - 1]):
+            while a < b and speed[a] > fast:
+                a += 1
+        if not (b < n and not eligible[b]):
+            while b > a and speed[b - 1] > fast:
+                b -= 1
         if b - a >= min_frames:
             if not a <= m < b:
                 m = a + int(np.nanargmin(curve[a:b])) if curve is not None else min(max(m, a), b - 1)

@@ -30,8 +30,9 @@ Pipeline (paper section 3, "Precise-segment detection"):
    They are pushed up and excluded from the valley search, and zone frames
    are removed from every demo's precise segments, so the rule is the same
    at both ends and does not depend on how long each demo rests.
-   A pause in the MIDDLE of the task is not penalised: demos pause where they have converged (the gripper closing
-   on the object, a peg settling), which is precise manipulation; penalising
+   A pause in the MIDDLE of the task is not penalised: demos pause where
+   they have converged (the gripper closing on the object, a peg settling),
+   which is precise manipulation; penalising
    every slow frame wiped out the Lift grasp together with the start/end
    rests.  ``var_v`` is the cross-demo variance of the aligned velocity
    (m^2/s^2, trace of the covariance): a precise phase is executed the same
@@ -49,8 +50,10 @@ Pipeline (paper section 3, "Precise-segment detection"):
    prominence; valleys shorter than ``valley_min_frames`` are dropped;
 5. fast flanks (:func:`trim_fast_flanks`): the ends of a valley where the
    median aligned speed ``v_med`` (m/s) exceeds ``valley_fast_speed_fraction``
-   of the task's transit speed, or ``precise_max_speed_mps``, are cut, so a
-   fast transport funnelling into a fixed target is not called precise;
+   of the task's transit speed, or ``precise_max_speed_mps``, are cut up to
+   the first slow frame, so a fast transport funnelling into a fixed target
+   is not called precise (an end running into the leading or trailing rest
+   is not cut: the rest brackets it);
 6. absolute anchor (:func:`slow_enough`, with steps 4 and 5): a valley
    stays only if at least ``valley_min_frames`` of its frames have a median
    speed at or below ``precise_max_speed_mps``: a task that never slows
@@ -293,20 +296,19 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
             np.array([minima[i] for i in keep], int), threshold)
 
 
-def _prominence_against(neg: np.ndarray, peaks: np.ndarray, lower_ok: np.ndarray):
-    """Topographic prominence of ``peaks`` of ``neg`` where only ``lower_ok`` points count as higher ground.
+def _prominence_against(neg: np.ndarray, peaks: np.ndarray, counts: np.ndarray):
+    """Topographic prominence of ``peaks`` of ``neg`` where only ``counts`` points can end a side's search.
 
     As ``scipy.signal.peak_prominences``, except that the search on each side
-    stops at the first point that is higher than the peak AND ``lower_ok``
-    (for :func:`detect_valleys`: slow).  Returns ``(prominences, left_bases,
-    right_bases)``.
+    stops at the first point that is higher than the peak AND in ``counts``
+    (for :func:`detect_valleys`: a slow frame with lower entropy).  Returns
+    ``(prominences, left_bases, right_bases)``.
     """
     prom = np.zeros(len(peaks))
     left_bases = np.zeros(len(peaks), int)
     right_bases = np.zeros(len(peaks), int)
-    higher_ok = lower_ok.copy()
     for k, p in enumerate(peaks):
-        stop_at = np.flatnonzero(higher_ok & (neg > neg[p]))
+        stop_at = np.flatnonzero(counts & (neg > neg[p]))
         before, after = stop_at[stop_at < p], stop_at[stop_at > p]
         lo = before[-1] + 1 if len(before) else 0
         hi = after[0] if len(after) else len(neg)
@@ -427,10 +429,10 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     through a shared spot next to a slow phase does not.  An end that runs
     into a non-eligible frame (the leading or trailing rest) is not trimmed:
     the rest brackets it like a slow frame (Square: centring over the peg,
-    the push down the peg, then the release that ends the recording).  Valleys shorter
-    than ``min_frames`` afterwards are dropped; a minimum cut off moves to
-    the lowest remaining frame of ``curve`` (or the nearest remaining frame
-    if no curve is given).
+    the push down the peg, then the release that ends the recording).
+    Valleys shorter than ``min_frames`` afterwards are dropped; a minimum cut
+    off moves to the lowest remaining frame of ``curve`` (or the nearest
+    remaining frame if no curve is given).
 
     Returns ``(bounds, minima, fast_speed_mps)``.
     """

@@ -63,7 +63,11 @@ def kinematics(positions: np.ndarray, hz: float, window: int = 9, polyorder: int
     vel = savgol_derivative(positions, window, polyorder, 1, dt)
     acc = savgol_derivative(positions, window, polyorder, 2, dt)
     speed = np.linalg.norm(vel, axis=1)
-    cross = np.linalg.norm(np.cross(vel, acc), axis=1)
+    # |v x a| written out: np.cross costs more than the products for (T, 3) arrays
+    cx = vel[:, 1] * acc[:, 2] - vel[:, 2] * acc[:, 1]
+    cy = vel[:, 2] * acc[:, 0] - vel[:, 0] * acc[:, 2]
+    cz = vel[:, 0] * acc[:, 1] - vel[:, 1] * acc[:, 0]
+    cross = np.sqrt(cx * cx + cy * cy + cz * cz)
     moving = speed >= pause_speed_mps
     safe = np.where(moving, speed, 1.0)
     centripetal = np.where(moving, cross / safe, 0.0)
@@ -190,16 +194,19 @@ def keypoint_tortuosity(positions: np.ndarray, keypoints: np.ndarray, span: int 
     clipped at the ends).  Returns an array aligned with ``keypoints``; a
     chord of zero length (the path returns to where it was) gives +inf.
     """
+    keypoints = np.asarray(keypoints, int)
     tort = np.ones(len(keypoints))
+    if len(keypoints) == 0:
+        return tort
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
-    last = len(keypoints) - 1
-    for j in range(len(keypoints)):
-        a, b = keypoints[max(0, j - span)], keypoints[min(last, j + span)]
-        if a == b:
-            continue
-        chord = float(np.linalg.norm(positions[b] - positions[a]))
-        length = cum[b] - cum[a]
-        tort[j] = length / chord if chord > 0 else np.inf
+    j = np.arange(len(keypoints))
+    a = keypoints[np.maximum(0, j - span)]
+    b = keypoints[np.minimum(len(keypoints) - 1, j + span)]
+    chord = np.linalg.norm(positions[b] - positions[a], axis=1)
+    length = cum[b] - cum[a]
+    distinct = a != b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tort[distinct] = np.where(chord[distinct] > 0, length[distinct] / chord[distinct], np.inf)
     return tort
 
 

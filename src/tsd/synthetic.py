@@ -318,7 +318,7 @@ def _return_home(start, v_start, home, rng, final_approach_m=(0.03, 0.06)):
     (2-4 cm/s) into the end rest."""
     approach_from = home + rng.uniform(*final_approach_m) * _unit(start - home + rng.normal(0, 0.05, 3))
     v_slow = rng.uniform(0.02, 0.04)
-    ret = _bulged_line(start, approach_from, rng.uniform(-0.05, 0.05), _perp(rng))
+    ret = _bulged_line(start, approach_from, rng.uniform(-0.03, 0.03), _perp(rng))
     phases = [(ret, _fast_duration(ret, v_start, v_slow, rng.uniform(0.3, 0.5)), v_start, v_slow, TRANSITIONAL)]
     last = _line(approach_from, home)
     phases.append((last, _duration_for(last, v_slow, 0.0, 1.0), v_slow, 0.0, TRANSITIONAL))
@@ -364,9 +364,10 @@ def _pick_carry_place_return(rng, start_rest_s=(0.6, 1.2), end_rest_s=(0.6, 1.2)
     lower = _line(above_place, place)
     phases.append((lower, _arc_length(lower)[-1] / v_l, v_l, 0.0, PRECISE))
     phases.append((np.array([place, place]), rng.uniform(0.3, 0.6), 0.0, 0.0, PRECISE))
+    # lift clear of the fixture; the return turns away from it at low speed (no corner at speed)
     leave = _line(place, place + np.array([0, 0, 0.04]) + rng.normal(0, 0.01, 3))
-    phases.append((leave, _duration_for(leave, 0.0, 0.2, 1.0), 0.0, 0.2, TRANSITIONAL))
-    phases.extend(_return_home(leave[-1], 0.2, home_end, rng, final_approach_m))
+    phases.append((leave, rng.uniform(0.5, 0.8), 0.0, 0.05, TRANSITIONAL))
+    phases.extend(_return_home(leave[-1], 0.05, home_end, rng, final_approach_m))
     phases.append(_rest_for(home_end, rng.uniform(*end_rest_s)))
     return phases
 

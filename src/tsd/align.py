@@ -222,18 +222,37 @@ def select_reference(positions, *, downsample_frames: int = 40, max_candidates: 
         small_q = [q / np.linalg.norm(q, axis=1, keepdims=True) for q in small_q]
     n_cand = min(n_demos, max_candidates)
     candidates = np.unique(np.round(np.linspace(0, n_demos - 1, n_cand)).astype(int))
+    use_q = small_q is not None
+    stack = np.ascontiguousarray(np.stack(small), dtype=np.float64)
+    stack_q = np.ascontiguousarray(np.stack(small_q), dtype=np.float64) if use_q else np.zeros((1, 1, 4))
+    radius = band_radius(downsample_frames, downsample_frames, band_fraction)
+    scores = _summed_dtw_costs(stack, stack_q, use_q, candidates.astype(np.int64),
+                               float(orientation_weight_m_per_rad) if use_q else 0.0, int(radius))
+    return int(candidates[int(np.argmin(scores))]), scores
+
+
+@njit(cache=True)
+def _summed_dtw_costs(stack, stack_q, use_q, candidates, ori_weight, radius):
+    """Summed DTW cost (no path) of each candidate against every other demo of ``stack`` (N, T, d).
+
+    One compiled loop instead of N x candidates Python calls of :func:`dtw`
+    (the same kernel, the same order of summation).
+    """
     scores = np.zeros(len(candidates))
-    for a, c in enumerate(candidates):
+    empty = np.zeros((1, 4))
+    for a in range(len(candidates)):
+        c = candidates[a]
         total = 0.0
-        for b in range(n_demos):
+        for b in range(stack.shape[0]):
             if b == c:
                 continue
-            total += dtw(small[c], small[b], band_fraction=band_fraction, path=False,
-                         qx=None if small_q is None else small_q[c],
-                         qy=None if small_q is None else small_q[b],
-                         orientation_weight_m_per_rad=orientation_weight_m_per_rad if small_q else 0.0)
+            if use_q:
+                cost, _ = _dtw_kernel(stack[c], stack[b], stack_q[c], stack_q[b], ori_weight, radius, False)
+            else:
+                cost, _ = _dtw_kernel(stack[c], stack[b], empty, empty, 0.0, radius, False)
+            total += cost
         scores[a] = total
-    return int(candidates[int(np.argmin(scores))]), scores
+    return scores
 
 
 def align_to_reference(positions, reference_index: int, *, band_fraction: float = 0.15,

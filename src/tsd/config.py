@@ -72,8 +72,9 @@ class TSDConfig:
     boundary_rest_min_weight : float
         A demo is at rest where its own rest weight ``exp(-(v/rest_speed)^2)``
         is at least this (0.05: speed below about 1.7 cm/s at the default
-        rest speed).  A demo whose first (last) frame is at rest has a start
-        (end) zone: see ``boundary_approach_speed_mps``.  Default 0.05.
+        rest speed).  The slow frames connected to a demo's first (last)
+        frame form its start (end) zone if they include a rest: see
+        ``boundary_approach_speed_mps``.  Default 0.05.
     boundary_approach_speed_mps : float
         A start or end zone runs, in the demo's own time, from its end through
         every connected frame slower than this (m/s): the rest, however long,
@@ -127,13 +128,14 @@ class TSDConfig:
         range of ``valley_relative_prominence``; a valley's ends are trimmed
         to its first and last slow frame; a valley is precise only if at
         least ``valley_min_frames`` of its frames (outside the leading and
-        trailing rest) are slow.  The valley rule is relative (a dip of the task's own curve)
-        and finds dips in any task; precise motion is also slow in absolute
-        terms.  Default 0.05: precise phases run at 0-5 cm/s (planted
-        descents and placements 2-3.5 cm/s; the scripted Lift, Can and Square
-        final approaches 1-6 cm/s, the gripper closing at 0), transits at
-        0.1-0.6 m/s, and the spurious valleys of an all-transit control
-        (via points passed at 0.1-0.2 m/s) lay in transit.
+        trailing rest) are slow.  The valley rule is relative (a dip of the
+        task's own curve) and finds dips in any task; precise motion is also
+        slow in absolute terms.  Default 0.05: precise phases run at 0-5 cm/s
+        (planted descents and placements 2-3.5 cm/s; in the scripted Lift,
+        Can and Square demos 1-6 cm/s on the final approaches and while
+        centring over the peg, 0 while the gripper closes), transits at
+        0.1-0.6 m/s; demos that all cross one point at 0.1-0.2 m/s (planted
+        "crossing") had 7 % of their frames called precise without it.
     valley_min_frames : int
         Minimum valley duration in reference frames.  Default 4.
     expand_radius_m : float

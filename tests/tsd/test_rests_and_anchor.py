@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tsd
-from tsd.precise import demo_end_zones, end_zones, trim_fast_flanks
+from tsd.precise import demo_end_zones, detect_valleys, end_zones, trim_fast_flanks
 from tsd.synthetic import PRECISE, flagged_fraction, make_demos, score_masks
 
 LONG_RESTS = dict(start_rest_s=(0.2, 4.0), end_rest_s=(0.2, 4.0))
@@ -126,3 +126,16 @@ def test_flanks_are_trimmed_at_the_absolute_speed():
     # fast only: no valley left
     assert len(trim_fast_flanks(np.array([[0, 9]]), np.array([4]), speed, np.ones(len(speed), bool),
                                 0.4, 4, 0.05)[0]) == 0
+
+
+def test_a_lower_fast_stretch_does_not_take_a_slow_dips_prominence():
+    # a slow grasp (2-nat dip at frame 40), then a deeper dip 14 frames later that is fast
+    # (a consistent lift): the ridge between them is only 1.2 nats above the grasp
+    t = np.arange(120, dtype=float)
+    curve = -8.0 - 2.0 * np.exp(-0.5 * ((t - 40) / 3.0) ** 2) - 4.0 * np.exp(-0.5 * ((t - 54) / 4.0) ** 2)
+    slow = (t >= 30) & (t <= 46)
+    kw = dict(min_prominence_nats=1.5, relative_prominence=0.3, edge_fraction=0.5, min_frames=4)
+    bounds, minima, _ = detect_valleys(curve, **kw)
+    assert minima.tolist() == [54] and bounds[0, 0] > 40          # the grasp is lost
+    bounds, minima, _ = detect_valleys(curve, slow=slow, **kw)
+    assert minima.tolist() == [40] and bounds[0, 0] < 40 < bounds[0, 1] <= 46

@@ -60,8 +60,7 @@ def kinematics(positions: np.ndarray, hz: float, window: int = 9, polyorder: int
     ``speed`` (T,) m/s, ``curvature`` (T,) 1/m, ``centripetal`` (T,) m/s^2.
     """
     dt = 1.0 / hz
-    vel = savgol_derivative(positions, window, polyorder, 1, dt)
-    acc = savgol_derivative(positions, window, polyorder, 2, dt)
+    vel, acc = savgol_derivatives(positions, window, polyorder, (1, 2), dt)
     speed = np.linalg.norm(vel, axis=1)
     # |v x a| written out: np.cross costs more than the products for (T, 3) arrays
     cx = vel[:, 1] * acc[:, 2] - vel[:, 2] * acc[:, 1]
@@ -100,15 +99,23 @@ def savgol_derivative(y: np.ndarray, window: int, polyorder: int, deriv: int, de
     cached operator instead of a least-squares solve per call, which made
     scipy's version the slowest step of :func:`tsd.detect` (T, d) -> (T, d).
     """
-    op = _savgol_operator(int(window), int(polyorder), int(deriv)) / delta ** deriv
+    return savgol_derivatives(y, window, polyorder, (deriv,), delta)[0]
+
+
+def savgol_derivatives(y: np.ndarray, window: int, polyorder: int, derivs, delta: float) -> list:
+    """:func:`savgol_derivative` for several derivative orders, sharing one window view of ``y``."""
     half = window // 2
     n = len(y)
-    out = np.empty_like(y, dtype=float)
     windows = np.lib.stride_tricks.sliding_window_view(y, window, axis=0)  # (n-w+1, d, w)
-    out[half:n - half] = windows @ op[half]
-    out[:half] = op[:half] @ y[:window]
-    out[n - half:] = op[half + 1:] @ y[n - window:]
-    return out
+    outs = []
+    for deriv in derivs:
+        op = _savgol_operator(int(window), int(polyorder), int(deriv)) / delta ** deriv
+        out = np.empty_like(y, dtype=float)
+        out[half:n - half] = windows @ op[half]
+        out[:half] = op[:half] @ y[:window]
+        out[n - half:] = op[half + 1:] @ y[n - window:]
+        outs.append(out)
+    return outs
 
 
 @njit(cache=True)
@@ -210,6 +217,16 @@ def keypoint_tortuosity(positions: np.ndarray, keypoints: np.ndarray, span: int 
     return tort
 
 
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array (the same value), without its overhead."""
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2)
+
+
 def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_height: float):
     """Peaks of ``signal`` above ``max(floor, median + mad_factor * 1.4826 MAD)``.
 
@@ -221,8 +238,8 @@ def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_heig
     height : float
         The adaptive height used.
     """
-    median = float(np.median(signal))
-    height = max(floor, median + mad_factor * 1.4826 * float(np.median(np.abs(signal - median))))
+    median = _median(signal)
+    height = max(floor, median + mad_factor * 1.4826 * _median(np.abs(signal - median)))
     # Prominence is asked to be half the height so that two close humps of one
     # manoeuvre do not both count, and flat noise on a plateau never does.
     peaks, _ = find_peaks(signal, height=height, prominence=0.5 * height)

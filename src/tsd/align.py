@@ -289,8 +289,9 @@ def aligned_mean(values: np.ndarray, path: np.ndarray, n_ref: int) -> np.ndarray
     lingers (many frames on one reference index) still counts once.
     """
     ref_idx = path[:, 0]
+    d = values.shape[1]
     counts = np.bincount(ref_idx, minlength=n_ref).astype(float)
-    out = np.empty((n_ref, values.shape[1]))
-    for c in range(values.shape[1]):
-        out[:, c] = np.bincount(ref_idx, weights=values[path[:, 1], c], minlength=n_ref)
-    return out / counts[:, None]
+    # one bincount over (reference frame, column) bins; each bin sums in path order, as per column
+    bins = (ref_idx[:, None] * d + np.arange(d)).ravel()
+    sums = np.bincount(bins, weights=np.asarray(values, float)[path[:, 1]].ravel(), minlength=n_ref * d)
+    return sums.reshape(n_ref, d) / counts[:, None]

@@ -60,10 +60,13 @@ def kinematics(positions: np.ndarray, hz: float, window: int = 9, polyorder: int
     ``speed`` (T,) m/s, ``curvature`` (T,) 1/m, ``centripetal`` (T,) m/s^2.
     """
     dt = 1.0 / hz
-    vel = savgol_derivative(positions, window, polyorder, 1, dt)
-    acc = savgol_derivative(positions, window, polyorder, 2, dt)
+    vel, acc = savgol_derivatives(positions, window, polyorder, (1, 2), dt)
     speed = np.linalg.norm(vel, axis=1)
-    cross = np.linalg.norm(np.cross(vel, acc), axis=1)
+    # |v x a| written out: np.cross costs more than the products for (T, 3) arrays
+    cx = vel[:, 1] * acc[:, 2] - vel[:, 2] * acc[:, 1]
+    cy = vel[:, 2] * acc[:, 0] - vel[:, 0] * acc[:, 2]
+    cz = vel[:, 0] * acc[:, 1] - vel[:, 1] * acc[:, 0]
+    cross = np.sqrt(cx * cx + cy * cy + cz * cz)
     moving = speed >= pause_speed_mps
     safe = np.where(moving, speed, 1.0)
     centripetal = np.where(moving, cross / safe, 0.0)
@@ -96,15 +99,23 @@ def savgol_derivative(y: np.ndarray, window: int, polyorder: int, deriv: int, de
     cached operator instead of a least-squares solve per call, which made
     scipy's version the slowest step of :func:`tsd.detect` (T, d) -> (T, d).
     """
-    op = _savgol_operator(int(window), int(polyorder), int(deriv)) / delta ** deriv
+    return savgol_derivatives(y, window, polyorder, (deriv,), delta)[0]
+
+
+def savgol_derivatives(y: np.ndarray, window: int, polyorder: int, derivs, delta: float) -> list:
+    """:func:`savgol_derivative` for several derivative orders, sharing one window view of ``y``."""
     half = window // 2
     n = len(y)
-    out = np.empty_like(y, dtype=float)
     windows = np.lib.stride_tricks.sliding_window_view(y, window, axis=0)  # (n-w+1, d, w)
-    out[half:n - half] = windows @ op[half]
-    out[:half] = op[:half] @ y[:window]
-    out[n - half:] = op[half + 1:] @ y[n - window:]
-    return out
+    outs = []
+    for deriv in derivs:
+        op = _savgol_operator(int(window), int(polyorder), int(deriv)) / delta ** deriv
+        out = np.empty_like(y, dtype=float)
+        out[half:n - half] = windows @ op[half]
+        out[:half] = op[:half] @ y[:window]
+        out[n - half:] = op[half + 1:] @ y[n - window:]
+        outs.append(out)
+    return outs
 
 
 @njit(cache=True)
@@ -190,17 +201,30 @@ def keypoint_tortuosity(positions: np.ndarray, keypoints: np.ndarray, span: int 
     clipped at the ends).  Returns an array aligned with ``keypoints``; a
     chord of zero length (the path returns to where it was) gives +inf.
     """
+    keypoints = np.asarray(keypoints, int)
     tort = np.ones(len(keypoints))
+    if len(keypoints) == 0:
+        return tort
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
-    last = len(keypoints) - 1
-    for j in range(len(keypoints)):
-        a, b = keypoints[max(0, j - span)], keypoints[min(last, j + span)]
-        if a == b:
-            continue
-        chord = float(np.linalg.norm(positions[b] - positions[a]))
-        length = cum[b] - cum[a]
-        tort[j] = length / chord if chord > 0 else np.inf
+    j = np.arange(len(keypoints))
+    a = keypoints[np.maximum(0, j - span)]
+    b = keypoints[np.minimum(len(keypoints) - 1, j + span)]
+    chord = np.linalg.norm(positions[b] - positions[a], axis=1)
+    length = cum[b] - cum[a]
+    distinct = a != b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tort[distinct] = np.where(chord[distinct] > 0, length[distinct] / chord[distinct], np.inf)
     return tort
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array (the same value), without its overhead."""
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2)
 
 
 def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_height: float):
@@ -214,8 +238,8 @@ def adaptive_peaks(signal: np.ndarray, floor: float, mad_factor: float, rel_heig
     height : float
         The adaptive height used.
     """
-    median = float(np.median(signal))
-    height = max(floor, median + mad_factor * 1.4826 * float(np.median(np.abs(signal - median))))
+    median = _median(signal)
+    height = max(floor, median + mad_factor * 1.4826 * _median(np.abs(signal - median)))
     # Prominence is asked to be half the height so that two close humps of one
     # manoeuvre do not both count, and flat noise on a plateau never does.
     peaks, _ = find_peaks(signal, height=height, prominence=0.5 * height)

@@ -139,12 +139,13 @@ properties:
       transitional:
         description: >
           What the transitional frames of TSD-condensed datasets grow from, nearest first, until the
-          budget is met. salient_and_start: the salient frames and each demo's first frame, so every
-          demo's start (initial state and the motion out of it) is kept. salient: salient frames only
-          (starts far from the first salient phase are dropped first).
+          budget is met. salient_and_ends: the salient frames and each demo's first and last frames,
+          so every demo's start (initial state and the motion out of it) and end (the motion that
+          completes the task) are kept. salient_and_start: salient frames and first frames.
+          salient: salient frames only (starts and ends far from a salient phase go first).
         type: string
-        enum: [salient_and_start, salient]
-        default: salient_and_start
+        enum: [salient_and_ends, salient_and_start, salient]
+        default: salient_and_ends
       expansion:
         description: >
           Budget of the expansion datasets (A3_expand_salient, A3_expand_full). The held-out demos

@@ -40,19 +40,21 @@ def test_condense_keeps_salient_and_grows_outward_to_the_budget():
         ds.condense(salient, budget=1, seed=0)
 
 
-def test_condense_keeps_every_demo_start():
-    """The default grows transitional frames from the salient frames and from each demo's start."""
+def test_condense_keeps_every_demo_start_and_end():
+    """The default grows transitional frames from the salient frames and from each demo's ends."""
     salient = [np.zeros(40, bool), np.zeros(30, bool), np.zeros(12, bool)]
     salient[0][30:34] = True
     salient[1][20:22] = True
-    keep = ds.condense(salient, budget=6 + 3 + 2 * 7, seed=0)  # distance <= 2: 7 frames per step
-    assert sum(int(k.sum()) for k in keep) == 23
+    keep = ds.condense(salient, budget=6 + 6 + 10, seed=0)  # salient, 6 end frames, then distance 1
+    assert sum(int(k.sum()) for k in keep) == 22
     assert keep[0][30:34].all() and keep[1][20:22].all()
-    assert all(k[0] for k in keep)  # every start, also of the demo without salient frames
-    # equal growth around the 5 anchors: 2 salient runs and 3 starts
-    assert ds.segments(keep[0]) == [(0, 3), (28, 36)] and ds.segments(keep[2]) == [(0, 3)]
-    old = ds.condense(salient, budget=23, seed=0, transitional="salient")
-    assert not any(k[0] for k in old)  # the previous rule: starts far from salient frames go first
+    assert all(k[0] and k[-1] for k in keep)  # every start and end, also of the demo without salient frames
+    assert ds.segments(keep[0]) == [(0, 2), (29, 35), (38, 40)] and ds.segments(keep[2]) == [(0, 2), (10, 12)]
+    start_only = ds.condense(salient, budget=6 + 3 + 7, seed=0, transitional="salient_and_start")
+    assert all(k[0] and not k[-1] for k in start_only)
+    assert ds.segments(start_only[0]) == [(0, 2), (29, 35)]
+    old = ds.condense(salient, budget=22, seed=0, transitional="salient")
+    assert not any(k[0] for k in old)  # the salient-only rule: starts far from salient frames go first
     only_salient = ds.condense(salient, budget=6, seed=0)
     assert sum(int(k.sum()) for k in only_salient) == 6 and not any(k[0] for k in only_salient)
     with pytest.raises(ValueError, match="transitional"):

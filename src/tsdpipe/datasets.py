@@ -20,15 +20,14 @@ Names
 
 How transitional frames are chosen for ``2``: by their distance in frames to the nearest anchor
 of the same demo, nearest first (ties broken by a seeded shuffle); the anchors are the salient
-frames and the demo's first frame (``transitional: salient_and_start``, the default). Salient
+frames and the demo's first and last frames (``transitional: salient_and_ends``, the default). Salient
 intervals therefore grow outward evenly into their approach and departure motion, the context a
-policy needs to enter and leave a precise phase; every demo's start grows the same way, so the
-dataset shows the initial states a rollout begins from and the motion out of them; and a demo's
-mid-transit frames, farthest from any anchor, are the first dropped. Growing from salient frames
-alone (``transitional: salient``) drops the starts first wherever the first salient phase is
-far from the start: on 100 scripted Lift demos B2 then kept the first frame of 27 demos and
-B2_no_agile of none, and their policies failed to leave the initial pose (README, "Condensed
-datasets"). ``starts_kept`` in the frame table counts the source demos whose first frame is
+policy needs to enter and leave a precise phase; every demo's start and end grow the same way,
+so the dataset shows the initial states a rollout begins from, the motion out of them and the
+motion that completes the task; and a demo's mid-transit frames, farthest from any anchor, are
+the first dropped. Growing from salient frames alone (``transitional: salient``) drops the
+starts and ends first wherever they are far from a salient phase: on 100 scripted Lift demos B2
+then kept the first frame of 27 demos and B2_no_agile of none (README, "Condensed datasets"). ``starts_kept`` in the frame table counts the source demos whose first frame is
 kept. With the budget at the salient count (``budget_fraction: null``) nothing transitional is
 kept.
 
@@ -125,7 +124,7 @@ class BuildParams:
     valid_fraction : share of source demos whose segments form ``mask/valid``.
     seed : seed of the subset draw, tie-breaking and random chunks.
     transitional : what the condensed datasets' transitional frames grow from (see
-        :func:`condense`): ``"salient_and_start"`` or ``"salient"``.
+        :func:`condense`): ``"salient_and_ends"``, ``"salient_and_start"`` or ``"salient"``.
     """
 
     a_fraction: float = 0.5
@@ -135,7 +134,7 @@ class BuildParams:
     min_segment_frames: int = 4
     valid_fraction: float = 0.1
     seed: int = 0
-    transitional: str = "salient_and_start"
+    transitional: str = "salient_and_ends"
 
 
 def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
@@ -162,11 +161,11 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
 
 
-TRANSITIONAL_RULES = ("salient_and_start", "salient")
+TRANSITIONAL_RULES = ("salient_and_ends", "salient_and_start", "salient")
 
 
 def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
-             transitional: str = "salient_and_start") -> list[np.ndarray]:
+             transitional: str = "salient_and_ends") -> list[np.ndarray]:
     """Keep every salient frame, then the transitional frames nearest to an anchor, up to ``budget``.
 
     Parameters
@@ -174,10 +173,12 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     salient : one boolean (T_i,) mask per demo.
     budget : total frames to keep; at least the number of salient frames.
     seed : seed of the tie-breaking shuffle.
-    transitional : what transitional frames grow from. ``"salient_and_start"``: the salient
-        frames and each demo's first frame, so every demo's start (the initial state and the
-        motion out of it) is kept like a salient interval; ``"salient"``: the salient frames only
-        (demos without any grow from their middle frame, after every other demo's frames).
+    transitional : what transitional frames grow from. ``"salient_and_ends"``: the salient
+        frames and each demo's first and last frames, so every demo's start (the initial state
+        and the motion out of it) and end (the motion that completes the task) are kept like
+        salient intervals; ``"salient_and_start"``: the salient frames and the first frames;
+        ``"salient"``: the salient frames only (demos without any grow from their middle frame,
+        after every other demo's frames).
     """
     if transitional not in TRANSITIONAL_RULES:
         raise ValueError(f"datasets.transitional must be one of {TRANSITIONAL_RULES}, got {transitional!r}")
@@ -194,8 +195,10 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     for mask in salient:
         mask = np.asarray(mask, dtype=bool)
         anchors = mask.copy()
-        if transitional == "salient_and_start" and len(mask):
+        if transitional != "salient" and len(mask):
             anchors[0] = True
+            if transitional == "salient_and_ends":
+                anchors[-1] = True
         if anchors.any():
             distance.append(ndimage.distance_transform_edt(~anchors))
         else:

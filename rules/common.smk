@@ -1,7 +1,6 @@
 # Shared by every stage: configuration validation, paths, and the code digest that goes into
 # the cache key of every cached rule.
 
-import hashlib
 import json
 import os
 import shlex
@@ -14,7 +13,7 @@ from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
-from tsdpipe import runlock
+from tsdpipe import codedigest, runlock
 from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
 from tsdpipe.datasets import DATASETS, SLICED_DATASETS
 
@@ -74,23 +73,18 @@ else:
     Path(CACHE_DIR).mkdir(parents=True, exist_ok=True)
 
 
-def code_digest(*paths):
-    """sha256 over the Python sources (and the lock file) that produce a rule's output.
+def code_digest(module):
+    """The ``code`` param of a cached rule whose command is ``python -m <module> ...``.
 
-    Snakemake's cache key hashes a shell command's text, not the modules it runs: passing this
-    digest as a param makes a code change recompute the rule, and reverting it hit the cache.
+    Snakemake's cache key hashes a shell command's text, not the modules it runs: this digest of
+    every source file the module imports (transitively, found from its import statements) and
+    of requirements.lock makes a code change recompute the rule, and reverting it hit the cache
+    (tsdpipe/codedigest.py).
     """
-    digest = hashlib.sha256()
-    files = [REPO / "requirements.lock"]
-    for rel in paths:
-        path = REPO / rel
-        if not path.exists():
-            raise WorkflowError(f"code_digest: {rel} does not exist")
-        files += sorted(path.rglob("*.py")) if path.is_dir() else [path]
-    for file in files:
-        digest.update(str(file.relative_to(REPO)).encode())
-        digest.update(file.read_bytes())
-    return digest.hexdigest()
+    try:
+        return codedigest.code_digest([module], REPO)
+    except (ValueError, SyntaxError) as err:
+        raise WorkflowError(f"code_digest: {err}") from None
 
 
 def result(*parts):

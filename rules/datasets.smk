@@ -1,9 +1,6 @@
 # Stage 3: the paper's datasets per task (A/B x 1/2/3, ablations, expansion) and the frame-count table.
 
-DATASET_CODE = code_digest(
-    "src/tsdpipe/datasets.py", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py",
-    "src/tsd/saliency_file.py", "src/tsdpipe/cli_util.py", "src/tsdpipe/integrity.py",
-)
+DATASET_CODE = code_digest("tsdpipe.datasets")
 
 
 rule dataset:
@@ -37,11 +34,7 @@ rule dataset:
         " --out {output.data} --row {output.row} 2> {log}"
 
 
-EXPANSION_CODE = code_digest(
-    "src/tsdpipe/expansion.py", "src/tsdpipe/datasets.py", "src/tsdpipe/scripted", "src/tsdpipe/sim.py",
-    "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py", "src/tsd/saliency_file.py",
-    "src/tsdpipe/cli_util.py", "src/tsdpipe/integrity.py",
-)
+EXPANSION_CODE = code_digest("tsdpipe.expansion")
 
 
 rule expansion_datasets:

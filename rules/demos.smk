@@ -2,11 +2,7 @@
 # (offline default) or downloaded Robomimic PH files.
 
 DEMOS = config["demos"]
-DEMO_CODE = code_digest(
-    "src/tsdpipe/demos.py", "src/tsdpipe/sim.py", "src/tsdpipe/robomimic_io.py",
-    "src/tsdpipe/validate.py", "src/tsdpipe/cli_util.py", "src/tsdpipe/scripted",
-    "src/tsdpipe/sources", "src/tsdpipe/download.py", "src/tsdpipe/integrity.py",
-)
+DEMO_CODE = code_digest("tsdpipe.demos")
 
 
 if DEMOS["source"] == "scripted":

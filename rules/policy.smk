@@ -1,7 +1,6 @@
 # Stages 4-5: a Diffusion Policy per (task, dataset, seed), evaluated by robosuite rollouts.
 
-POLICY_CODE = code_digest("src/policy", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/sim.py",
-                          "src/tsdpipe/integrity.py")
+POLICY_CODE = code_digest("policy")
 
 
 rule train_policy:

@@ -1,7 +1,6 @@
 # Stage 2: the Trajectory Saliency Detector per task: masks + curves, and the saliency figures.
 
-TSD_CODE = code_digest("src/tsd", "src/tsdpipe/robomimic_io.py", "src/tsdpipe/download.py",
-                       "src/tsdpipe/integrity.py")
+TSD_CODE = code_digest("tsd")
 
 
 rule tsd_detect:

@@ -2,7 +2,7 @@
 
 Verbs
 -----
-detect       masks and curves of every demo -> saliency file (tsd.saliency_file)
+detect       masks and curves of every demo -> saliency file (tsdpipe.saliency_file)
 plot         the task's saliency figures (trajectories, entropy valleys, v²κ peaks), PNG and PDF
 convergence  ΔM and ΔH as demos are added one at a time -> JSON and a figure
 """
@@ -83,7 +83,7 @@ def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]
 
 
 def _cmd_detect(args: argparse.Namespace) -> None:
-    from tsd.saliency_file import write_saliency
+    from tsdpipe.saliency_file import write_saliency
     from tsdpipe import integrity
 
     start = time.perf_counter()
@@ -127,7 +127,7 @@ FIGURES = ("trajectories", "entropy", "centripetal")
 
 def _cmd_plot(args: argparse.Namespace) -> None:
     from tsd import plots
-    from tsd.saliency_file import read_arm, read_masks
+    from tsdpipe.saliency_file import read_arm, read_masks
     from tsdpipe import robomimic_io
 
     names, _, _, attrs = read_masks(args.saliency)

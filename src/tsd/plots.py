@@ -4,7 +4,7 @@
 * :func:`plot_entropy` -- raw and weighted entropy on the reference timeline, threshold, valleys.
 * :func:`plot_centripetal` -- centripetal acceleration of a few demos with peaks and agile intervals.
 
-Inputs are plain arrays (as :func:`tsd.saliency_file.read_arm` returns them); every function
+Inputs are plain arrays (as :func:`tsdpipe.saliency_file.read_arm` returns them); every function
 returns the matplotlib Figure and saves nothing.
 """
 

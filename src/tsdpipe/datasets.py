@@ -373,7 +373,7 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
     if saliency_file is None:
         return names, lengths_all, [np.zeros(n, dtype=bool) for n in lengths_all], \
             [np.zeros(n, dtype=bool) for n in lengths_all], source_sha, ""
-    from tsd.saliency_file import read_masks
+    from tsdpipe.saliency_file import read_masks
 
     mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
     if attrs.get("source_sha256") != source_sha:

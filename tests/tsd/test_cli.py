@@ -7,7 +7,7 @@ import pytest
 
 import tsd
 from tsd.__main__ import main as tsd_main
-from tsd.saliency_file import read_arm, read_masks
+from tsdpipe.saliency_file import read_arm, read_masks
 from tsd.synthetic import make_demos
 from tsdpipe import datasets, download, robomimic_io
 from tsdpipe.cli_util import run_cli

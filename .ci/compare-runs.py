@@ -6,7 +6,7 @@
 Both runs must have made the same files under the results and figures folders, and each file
 must be the same byte for byte, except where a file records how long something took:
 
-- JSON files are compared as data without their top-level timing fields (TIMING_KEYS);
+- JSON files are compared as data without their top-level timing fields (tsdpipe.reports.TIMING_KEYS);
   every other field (episode outcomes, frame counts, curves, ...) must be equal;
 - manifest.json: its config and code fields, its list of artifacts, and the size and sha256 of
   every artifact compared byte for byte here (those of the JSON files above record timings);
@@ -24,11 +24,8 @@ import json
 import sys
 from pathlib import Path
 
-TIMING_KEYS = {
-    "wall_s", "wall_s_this_run", "detect_s", "env_s", "env_setup_s", "policy_s",
-    "env_steps_per_s", "env_steps_per_s_per_worker", "policy_over_env_time", "policy_time_share",
-    "samples_per_s", "steps_per_s", "time_share", "sim_seconds", "sim_seconds_per_held_out_demo",
-}
+from tsdpipe.reports import TIMING_KEYS, without_timings  # one list of timing fields
+
 SKIP = {"logs/": "stderr logs of the rules", "checkpoint.pt": "resume state, holds the wall time"}
 
 
@@ -65,10 +62,6 @@ def differences(x, y, path: str = "") -> list[str]:
     if isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
         return [p for i, (u, v) in enumerate(zip(x, y)) for p in differences(u, v, f"{path}[{i}]")]
     return [] if x == y else [path or "."]
-
-
-def without_timings(data):
-    return {k: v for k, v in data.items() if k not in TIMING_KEYS} if isinstance(data, dict) else data
 
 
 def main() -> int:

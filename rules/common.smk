@@ -13,7 +13,7 @@ from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
-from tsdpipe import codedigest, runlock
+from tsdpipe import codedigest, interrupts, runlock
 from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
 from tsdpipe.datasets import DATASETS, SLICED_DATASETS
 
@@ -46,6 +46,12 @@ if RUNNING:
             print(f"removed a stale lock left by a killed run: {_stale}", file=sys.stderr)
     except runlock.ConcurrentRunError as _err:
         raise WorkflowError(str(_err))
+
+# Snakemake lets running jobs finish when interrupted: on Ctrl-C or SIGTERM, stop them and their
+# worker processes at once (tsdpipe/interrupts.py).
+onstart:
+    interrupts.stop_jobs_on_interrupt()
+
 
 RESULTS = config["results_dir"]
 TASKS = config["tasks"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -20,8 +21,9 @@ def snakemake_run():
 def smoke_first_run(tmp_path_factory):
     """One complete smoke run from scratch, with its own empty cache.
 
-    Returns {"work", "cache", "log", "outputs"}; ``outputs`` (sha256 of the deterministic
-    outputs) is taken right after the run, before any test changes the folder.
+    Returns {"work", "cache", "log", "outputs", "manifest"}; ``outputs`` (sha256 of the
+    deterministic outputs) and ``manifest`` (results/smoke/manifest.json) are taken right after
+    the run, before any test changes the folder.
     """
     root = tmp_path_factory.mktemp("smoke_first_run")
     work, cache = root / "work", root / "cache"
@@ -29,4 +31,5 @@ def smoke_first_run(tmp_path_factory):
     cache.mkdir()
     proc = run_snakemake(work, "-j2", "all", "--configfile", str(SMOKE_CONFIG), cache_dir=cache)
     return {"work": work, "cache": cache, "log": proc.stdout + proc.stderr,
-            "outputs": deterministic_outputs(work)}
+            "outputs": deterministic_outputs(work),
+            "manifest": json.loads((work / "results" / "smoke" / "manifest.json").read_text())}

@@ -5,8 +5,11 @@ Real robosuite; each implemented task generates 2 demos once per module (a few s
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+import robosuite
 
 from tsdpipe import sim
 from tsdpipe.scripted import NOT_IMPLEMENTED, generate_demos, replay_check
@@ -34,6 +37,9 @@ def test_successful_demos_and_stats(generated):
     for demo in demos:
         assert 0 < demo.num_samples <= sim.task_spec(task).max_steps
         assert demo.model_file.startswith("<mujoco")
+        # assets named relative to robosuite, not by the path of this install (the same bytes anywhere)
+        assert 'file="robosuite/models/assets/' in demo.model_file
+        assert os.path.dirname(robosuite.__file__) not in demo.model_file
         assert "expert_seed" in demo.attrs
 
 

@@ -18,6 +18,7 @@ float rounding of batched kernels).
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from collections import deque
 from pathlib import Path
@@ -26,6 +27,7 @@ import numpy as np
 
 from tsdpipe import robomimic_io, sim
 from tsdpipe.cli_util import write_json
+from tsdpipe.interrupts import die_with_parent
 
 EVAL_SEED_BASE = 10_000
 # Default cap of lockstep envs per worker (memory): at 16 envs the DDIM-10 policy of the CPU
@@ -198,7 +200,8 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     if workers == 1:
         parts = [run_episodes(jobs[0])]
     else:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        # workers end with this process, even one killed by SIGKILL (tsdpipe/interrupts.py)
+        with mp.get_context("spawn").Pool(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             parts = pool.map(run_episodes, jobs)
     wall = time.perf_counter() - t0
     results = sorted((r for p in parts for r in p["results"]), key=lambda r: r["episode"])

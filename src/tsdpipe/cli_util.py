@@ -6,7 +6,9 @@ import errno
 import json
 import os
 import re
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -15,16 +17,47 @@ from typing import Callable, Sequence
 USER_ERRORS = (ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError, OSError)
 
 
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwind (temporary files are removed on the way) and exit."""
+
+
+def _interrupt(signum, frame) -> None:
+    # Only the first signal unwinds; later ones (Ctrl-C to the whole process group plus the
+    # workflow's SIGTERM to each job) must not cut short the cleanup that the first one started.
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+    raise Interrupted(signal.Signals(signum).name)
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
-    """Run ``main(argv)``; turn a user error into ``error: <message>`` on stderr and exit code 2."""
+    """Run ``main(argv)``; turn a user error into ``error: <message>`` on stderr and exit code 2.
+
+    SIGINT (Ctrl-C) and SIGTERM (a scheduler, or the workflow stopping its jobs) unwind the
+    stage like an error, so that no temporary file stays behind: ``error: interrupted by
+    SIGTERM`` and exit code 128 + the signal number.
+    """
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = {sig: signal.getsignal(sig) for sig in _STOP_SIGNALS} if in_main_thread else {}
+    for sig in previous:
+        signal.signal(sig, _interrupt)
     try:
         return int(main(argv) or 0)
+    except Interrupted as err:
+        name = err.args[0]
+        print(f"error: interrupted by {name}", file=sys.stderr)
+        return 128 + signal.Signals[name].value
     except USER_ERRORS as err:
         message = err.args[0] if isinstance(err, KeyError) and err.args else err
         if isinstance(err, OSError) and err.errno in _DISK_ERRORS:
             message = f"{_DISK_ERRORS[err.errno]} while writing {_written_file(err)}: {_DISK_HINT}"
         print(f"error: {message}", file=sys.stderr)
         return 2
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 _DISK_ERRORS = {errno.ENOSPC: "no space left on device", errno.EROFS: "read-only file system",
@@ -74,5 +107,8 @@ def write_json(path: str | Path, payload: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
+    finally:  # also when interrupted: no temporary file stays behind
+        tmp.unlink(missing_ok=True)

@@ -6,7 +6,8 @@ success   results/tables/success.csv (task, dataset, seed, episodes, successes, 
           from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``)
 summary   results/summary.md: per task, frames and success of every dataset side by side
 figures   success vs frames per task, ablation and expansion bars (PNG and PDF)
-manifest  results/manifest.json: sha256 of every artifact, the config, the code version
+manifest  results/manifest.json: sha256 of every artifact (and of each JSON one without its
+          timings), the config, the code version
 
 Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
 with a 95% Wilson score interval on those pooled episodes (episodes are Bernoulli trials; the
@@ -16,6 +17,7 @@ interval covers episode-level sampling, and seeds enter only as more episodes).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import subprocess
@@ -129,11 +131,39 @@ def git_version(repo: Path) -> dict:
     return {"commit": commit, "dirty": bool(status) if status is not None else None}
 
 
-def _cmd_manifest(args: argparse.Namespace) -> None:
-    from tsdpipe.cli_util import write_json
+# Top-level fields of the stages' JSON outputs that record how long something took: they differ
+# between two runs of the same code on the same data.
+TIMING_KEYS = frozenset({
+    "wall_s", "wall_s_this_run", "detect_s", "env_s", "env_setup_s", "policy_s",
+    "env_steps_per_s", "env_steps_per_s_per_worker", "policy_over_env_time", "policy_time_share",
+    "samples_per_s", "steps_per_s", "time_share", "sim_seconds", "sim_seconds_per_held_out_demo",
+})
+
+
+def without_timings(data):
+    """A JSON object without its top-level timing fields (anything else as it is)."""
+    return {k: v for k, v in data.items() if k not in TIMING_KEYS} if isinstance(data, dict) else data
+
+
+def manifest_entry(path: str | Path) -> dict:
+    """``{"sha256", "bytes"}`` of one artifact, plus ``sha256_without_timings`` for a JSON file
+    with timing fields: the sha256 of its content without them (sorted keys, compact), equal
+    between two runs that computed the same thing."""
     from tsdpipe.download import sha256_of
 
-    artifacts = {str(p): {"sha256": sha256_of(p), "bytes": Path(p).stat().st_size} for p in sorted(args.files)}
+    entry = {"sha256": sha256_of(path), "bytes": Path(path).stat().st_size}
+    if str(path).endswith(".json"):
+        data = json.loads(Path(path).read_text())
+        if isinstance(data, dict) and TIMING_KEYS & set(data):
+            canonical = json.dumps(without_timings(data), sort_keys=True, separators=(",", ":"))
+            entry["sha256_without_timings"] = hashlib.sha256(canonical.encode()).hexdigest()
+    return entry
+
+
+def _cmd_manifest(args: argparse.Namespace) -> None:
+    from tsdpipe.cli_util import write_json
+
+    artifacts = {str(p): manifest_entry(p) for p in sorted(args.files)}
     config = json.loads(args.config_json) if args.config_json else None
     write_json(args.out, {"code": git_version(Path(args.repo)), "config": config, "artifacts": artifacts})
 

@@ -45,7 +45,8 @@ class Demo:
     obs, next_obs : dict of (T, ...) arrays keyed by observation name.
     rewards : (T,) array.
     dones : (T,) int array, 1 on the last sample.
-    model_file : MJCF XML of the scene the demo was recorded in.
+    model_file : MJCF XML of the scene the demo was recorded in (recorded demos name robosuite's
+        assets relative to the robosuite package: ``sim.model_xml``).
     attrs : extra per-demo HDF5 attributes (provenance: source demo, frame range, ...).
     """
 

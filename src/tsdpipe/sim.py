@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import logging
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,8 +172,26 @@ def sim_state(env) -> np.ndarray:
 
 
 def model_xml(env) -> str:
-    """The MJCF XML of the environment's current scene."""
-    return env.sim.model.get_xml()
+    """The MJCF XML of the environment's current scene, as recorded in a demo's ``model_file``.
+
+    Paths to robosuite's meshes and textures are written relative to the robosuite package
+    (:func:`portable_asset_paths`), so a demo file has the same bytes wherever the clone and its
+    venv live; :func:`restore` resolves them against the robosuite that runs.
+    """
+    return portable_asset_paths(env.sim.model.get_xml())
+
+
+# Everything up to the last ``/robosuite/`` of an absolute asset path: the install location.
+_ROBOSUITE_INSTALL = re.compile(r'file="/[^"]*/robosuite/')
+
+
+def portable_asset_paths(xml: str) -> str:
+    """``file="/any/venv/.../robosuite/models/assets/x.stl"`` -> ``file="robosuite/models/assets/x.stl"``.
+
+    The form robosuite's ``edit_model_xml`` (called by :func:`restore`) re-resolves: it replaces
+    everything up to the last ``robosuite`` path component by the running package's folder.
+    """
+    return _ROBOSUITE_INSTALL.sub('file="robosuite/', xml)
 
 
 def restore(env, model_file: str, state: np.ndarray) -> dict[str, np.ndarray]:
@@ -182,6 +201,7 @@ def restore(env, model_file: str, state: np.ndarray) -> dict[str, np.ndarray]:
     from the recorded initial state reproduces the demo step for step.
     """
     env.reset()
+    # edit_model_xml points the relative (or foreign) asset paths at this robosuite install
     env.reset_from_xml_string(env.edit_model_xml(model_file))
     env.sim.reset()
     env.sim.set_state_from_flattened(np.asarray(state))

@@ -1,0 +1,112 @@
+"""Two clones at other paths, each with its own venv, run the smoke pipeline at the same time and
+share one SNAKEMAKE_OUTPUT_CACHE: the artifacts do not depend on where the clone or robosuite
+lives, and the concurrent runs leave no corrupted or half-written cache entry.
+
+A full second venv takes minutes and gigabytes to install; what matters here is that the
+robosuite the jobs import (whose asset paths a demo file used to embed) lives at another path.
+So each clone gets a real venv (``python -m venv``) whose site-packages holds its own copy of
+robosuite (hard links where the file system allows, else a copy) and a ``.pth`` line adding the
+test's own site-packages after it for every other package. The test checks that the venv's
+python imports robosuite from there.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import h5py
+import pytest
+import robosuite
+
+from pipeline_helpers import SMOKE_DATASETS, deterministic_outputs
+from test_code_digest import _clone
+from test_pipeline_cache import check_smoke_outputs, computed
+from tsdpipe import integrity
+from tsdpipe.download import sha256_of
+
+
+def _venv_with_own_robosuite(dest: Path) -> Path:
+    """A venv whose robosuite is its own copy, every other package from this interpreter's."""
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(dest)], check=True)
+    site = Path(subprocess.run([str(dest / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                               capture_output=True, text=True, check=True).stdout.strip())
+    package = Path(robosuite.__file__).parent
+    try:
+        shutil.copytree(package, site / "robosuite", copy_function=os.link)
+    except OSError:
+        shutil.rmtree(site / "robosuite", ignore_errors=True)
+        shutil.copytree(package, site / "robosuite")
+    shared = sysconfig.get_path("purelib")
+    (site / "zz_shared_site_packages.pth").write_text(f"import site; site.addsitedir({shared!r})\n")
+    found = subprocess.run([str(dest / "bin" / "python"), "-c", "import robosuite; print(robosuite.__file__)"],
+                           capture_output=True, text=True, check=True, env=dict(os.environ, PYTHONPATH="")).stdout
+    assert Path(found.strip()).is_relative_to(site), found
+    return dest / "bin" / "python"
+
+
+def _artifact_hashes(manifest: dict) -> dict[str, str]:
+    """sha256 of every artifact in a manifest, without the timings of the JSON ones."""
+    return {path: entry.get("sha256_without_timings", entry["sha256"]) for path, entry in manifest["artifacts"].items()}
+
+
+def _check_cache_entries(cache: Path) -> int:
+    """Every entry is whole: sidecars match their files, JSON parses, HDF5 opens. Returns the count."""
+    files = sorted(p for p in cache.iterdir())
+    assert all(p.is_file() for p in files), f"left in the cache: {[p.name for p in files if not p.is_file()]}"
+    for path in files:
+        if path.name.endswith(integrity.SUFFIX):
+            target = path.with_name(path.name[: -len(integrity.SUFFIX)])
+            assert target.exists(), f"{path.name}: a sidecar without its file"
+            assert integrity.recorded(target) == sha256_of(target), f"{target.name}: does not match its sidecar"
+        elif path.suffix == ".json":
+            json.loads(path.read_text())
+        elif path.suffix in (".hdf5", ".h5"):
+            with h5py.File(path, "r"):
+                pass
+            assert integrity.sidecar(path).exists(), f"{path.name}: no sidecar"
+    return len(files)
+
+
+@pytest.mark.slow
+def test_two_clones_with_their_own_venvs_share_a_cache_at_once_and_match_the_first_run(smoke_first_run, tmp_path):
+    cache = tmp_path / "shared_cache"
+    cache.mkdir()
+    runs = {}
+    for name in ("one", "two"):
+        clone = tmp_path / f"clones_{name}" / "tsd-repro"
+        clone.mkdir(parents=True)
+        _clone(clone)
+        python = _venv_with_own_robosuite(tmp_path / f"venv_{name}")
+        env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache), PYTHONPATH=str(clone / "src"),
+                   PATH=f"{python.parent}{os.pathsep}{os.environ.get('PATH', '')}")
+        command = [str(python), "-m", "snakemake", "-j2", "all", "--configfile", str(clone / "configs" / "smoke.yaml")]
+        log = open(tmp_path / f"{name}.log", "w")
+        runs[name] = (clone, subprocess.Popen(command, cwd=clone, env=env, stdout=log, stderr=subprocess.STDOUT), log)
+    for name, (clone, proc, log) in runs.items():
+        proc.wait()
+        log.close()
+        assert proc.returncode == 0, (tmp_path / f"{name}.log").read_text()[-4000:]
+
+    entries = _check_cache_entries(cache)
+    reference = _artifact_hashes(smoke_first_run["manifest"])
+    stored = {}
+    for name, (clone, _, _) in runs.items():
+        check_smoke_outputs(clone, SMOKE_DATASETS)
+        manifest = json.loads((clone / "results" / "smoke" / "manifest.json").read_text())
+        assert manifest["config"] == smoke_first_run["manifest"]["config"]
+        assert _artifact_hashes(manifest) == reference, name
+        assert deterministic_outputs(clone) == smoke_first_run["outputs"]
+        stored[name] = computed((tmp_path / f"{name}.log").read_text())
+    # both runs computed the demos (neither found them in the cache), so each stored an entry
+    # over the other's: the race this test is about
+    demos = "results/smoke/lift/demos.hdf5"
+    assert demos in stored["one"] and demos in stored["two"], stored
+    print(f"{entries} cache entries checked; computed: one {len(stored['one'])}, two {len(stored['two'])}, "
+          f"both {len(stored['one'] & stored['two'])}")
+

@@ -1,0 +1,206 @@
+"""Ctrl-C (once or twice) and SIGTERM to a real Snakemake run end every process of the run.
+
+The run is signalled while a training and an evaluation with two spawned workers are both
+running (the smoke configuration with longer trainings and evaluations, so that they overlap).
+After each signal every process of the run is gone within 10 s, nothing is half-written, and
+the next run takes over; the last one completes, with outputs bit-identical to an
+uninterrupted run of the same configuration.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+import yaml
+
+from pipeline_helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_command
+
+# Trainings long enough, and evaluations with two workers each, so that both run at once; an
+# evaluation takes one of the three job slots, so a training runs beside it.
+OVERLAP = {"policy": {"params": {"train_steps": 400, "checkpoint_every": 50}, "episodes": 4, "eval_workers": 2},
+           "datasets": {"names": ["A3", "B2", "B1", "A3_expand_full"]}}
+OVERLAP_ARGS = ["-j3", "--set-threads", "evaluate_policy=1"]
+# (case, whom the signals go to, the signals): Ctrl-C in a terminal signals the whole process
+# group; a scheduler or `kill` signals Snakemake alone.
+CASES = [("Ctrl-C", "group", [signal.SIGINT]),
+         ("Ctrl-C twice", "group", [signal.SIGINT, signal.SIGINT]),
+         ("SIGTERM (a scheduler)", "snakemake", [signal.SIGTERM]),
+         ("SIGINT, then SIGTERM", "snakemake", [signal.SIGINT, signal.SIGTERM])]
+
+
+def _env(cache: Path) -> dict:
+    env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache))
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+def _processes_in(work: Path) -> list[psutil.Process]:
+    """Every live process working in ``work`` (Snakemake, the jobs' shells, the jobs, their workers)."""
+    found = []
+    for proc in psutil.process_iter(["cwd"]):
+        try:
+            if proc.info["cwd"] and Path(proc.info["cwd"]).is_relative_to(work) and proc.status() != "zombie":
+                found.append(proc)
+        except (psutil.Error, ValueError):
+            continue
+    return found
+
+
+def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
+    def cmdline(p):
+        try:
+            return " ".join(p.cmdline())
+        except psutil.Error:
+            return ""
+
+    lines = {p.pid: cmdline(p) for p in procs}
+    training = any("-m policy train" in c for c in lines.values())
+    evaluations = [p for p in procs if "-m policy evaluate" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
+    try:  # the pool's workers (not its resource tracker)
+        with_workers = any(sum("spawn_main" in cmdline(c) for c in p.children()) >= 2 for p in evaluations)
+    except psutil.Error:
+        with_workers = False
+    return training and with_workers
+
+
+def _copy_cache(source: Path, dest: Path) -> Path:
+    shutil.copytree(source, dest, symlinks=True)
+    return dest
+
+
+@pytest.mark.slow
+def test_interrupts_end_every_process_of_the_run_and_the_rerun_completes(smoke_first_run, tmp_path):
+    # the uninterrupted reference; both start from the smoke run's cache (demos, TSD, datasets)
+    overlap = tmp_path / "overlap.yaml"
+    overlap.write_text(yaml.safe_dump(OVERLAP))
+    configs = ["--configfile", str(SMOKE_CONFIG), str(overlap), *OVERLAP_ARGS]
+    reference = tmp_path / "reference"
+    reference.mkdir()
+    run_snakemake(reference, "all", *configs,
+                  cache_dir=_copy_cache(smoke_first_run["cache"], tmp_path / "reference_cache"))
+    expected = deterministic_outputs(reference)
+
+    work, cache = tmp_path / "work", _copy_cache(smoke_first_run["cache"], tmp_path / "cache")
+    work.mkdir()
+    command = smoke_command(work)
+    command = command[: command.index("-j2")] + ["all", *configs]
+    for number, (case, target, signals) in enumerate(CASES):
+        log = tmp_path / f"case{number}.log"
+        with open(log, "w") as out:
+            run = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=_env(cache),
+                                   start_new_session=True)
+        deadline = time.monotonic() + 600
+        try:
+            while not _training_and_evaluation_with_workers(_processes_in(work)):
+                assert run.poll() is None, f"{case}: the run ended before a training and an evaluation overlapped"
+                assert time.monotonic() < deadline, f"{case}: no overlap of training and evaluation in 10 min"
+                time.sleep(0.2)
+            signalled = time.monotonic()
+            for i, sig in enumerate(signals):
+                if i:
+                    time.sleep(0.5)
+                os.killpg(run.pid, sig) if target == "group" else os.kill(run.pid, sig)
+            while _processes_in(work) and time.monotonic() - signalled < 10:
+                time.sleep(0.1)
+            left = [p.pid for p in _processes_in(work)]
+            assert left == [], f"{case}: processes {left} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
+            print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
+            assert run.wait(timeout=1) != 0
+        finally:
+            for proc in _processes_in(work):
+                try:
+                    proc.kill()
+                except psutil.Error:
+                    pass
+            run.wait()
+        # nothing half-written: no temporary file, every artifact matches its sidecar
+        assert not list((work / "results").rglob("*.tmp")), case
+        check = subprocess.run([sys.executable, "-m", "tsdpipe.integrity", "check", str(work / "results")],
+                               capture_output=True, text=True)
+        assert check.returncode == 0, (case, check.stderr)
+
+    run_snakemake(work, "all", *configs, cache_dir=cache)
+    assert deterministic_outputs(work) == expected
+
+
+# --- the pieces, with real processes (fast) ------------------------------------------------------
+
+def _python(code: str, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, **kwargs)
+
+
+def test_sigterm_to_a_stage_cli_unwinds_it_and_removes_its_temporary_file(tmp_path):
+    script = tmp_path / "stage.py"
+    script.write_text(
+        "import sys, time\n"
+        "from pathlib import Path\n"
+        "from tsdpipe.cli_util import run_cli\n"
+        "def main(argv):\n"
+        "    tmp = Path(sys.argv[1])\n"
+        "    tmp.write_text('partial')\n"
+        "    try:\n"
+        "        print('writing', flush=True)\n"
+        "        time.sleep(60)\n"
+        "    finally:\n"
+        "        tmp.unlink()\n"
+        "sys.exit(run_cli(main))\n")
+    stage = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out.tmp")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert stage.stdout.readline().strip() == "writing"
+    stage.send_signal(signal.SIGTERM)
+    _, err = stage.communicate(timeout=10)
+    assert stage.returncode == 128 + signal.SIGTERM
+    assert "error: interrupted by SIGTERM" in err and "Traceback" not in err
+    assert not (tmp_path / "out.tmp").exists()
+
+
+def test_a_worker_that_called_die_with_parent_ends_when_its_parent_is_killed():
+    parent = _python(
+        "import subprocess, sys, time\n"
+        "child = subprocess.Popen([sys.executable, '-c', 'import os, sys, time; "
+        "from tsdpipe.interrupts import die_with_parent; die_with_parent(int(sys.argv[1])); "
+        "print(os.getpid(), flush=True); time.sleep(60)', str(__import__('os').getpid())], stdout=sys.stdout)\n"
+        "time.sleep(60)\n")
+    worker = psutil.Process(int(parent.stdout.readline()))
+    parent.kill()
+    parent.wait()
+    worker.wait(timeout=5)  # psutil.TimeoutExpired if the worker outlived its parent
+    assert not worker.is_running()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_stop_jobs_on_interrupt_ends_every_descendant_then_hands_the_signal_on(sig):
+    # like Snakemake: a main process whose jobs are shells running a program with workers
+    main = _python(
+        "import signal, subprocess\n"
+        "from tsdpipe.interrupts import stop_jobs_on_interrupt\n"
+        "signal.signal(signal.SIGTERM, lambda *a: print('handed on', flush=True))\n"
+        "stop_jobs_on_interrupt(grace_s=2)\n"
+        "job = subprocess.Popen(['/bin/bash', '-c', 'sleep 60 & sleep 60 & trap \"\" TERM; while :; do sleep 0.2; done'])\n"
+        "print(job.pid, flush=True)\n"
+        "try:\n"
+        "    job.wait()\n"
+        "except KeyboardInterrupt:\n"
+        "    print('handed on', flush=True)\n"
+        "print('job ended', job.wait(), flush=True)\n")
+    job = psutil.Process(int(main.stdout.readline()))
+    deadline = time.monotonic() + 10
+    while len(job.children()) < 2:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    tree = [job, *job.children()]
+    main.send_signal(sig)
+    assert main.stdout.readline().strip() == "handed on"
+    # the sleeps end at once; the shell ignores SIGTERM and ends by SIGKILL after the grace period
+    gone, alive = psutil.wait_procs(tree, timeout=8)
+    assert alive == []
+    assert main.stdout.readline().split() == ["job", "ended", str(-signal.SIGKILL)]
+    main.wait(timeout=5)

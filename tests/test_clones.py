@@ -56,20 +56,32 @@ def _artifact_hashes(manifest: dict) -> dict[str, str]:
 
 
 def _check_cache_entries(cache: Path) -> int:
-    """Every entry is whole: sidecars match their files, JSON parses, HDF5 opens. Returns the count."""
-    files = sorted(p for p in cache.iterdir())
+    """Every entry is whole: each sidecar matches its file, JSON parses, HDF5 opens. Returns the count.
+
+    Snakemake names the files of an entry ``<key>_<output name><suffix>``: a dataset entry is
+    ``<key>_data.hdf5``, ``<key>_digest.sha256`` and ``<key>_row.json``; the expansion entry has
+    ``<key>_salient.hdf5`` with ``<key>_salient_digest.sha256``, and so on.
+    """
+    files = sorted(cache.iterdir())
     assert all(p.is_file() for p in files), f"left in the cache: {[p.name for p in files if not p.is_file()]}"
+    verified = set()
+    for side in (p for p in files if p.name.endswith("_digest" + integrity.SUFFIX)):
+        digest, name = side.read_text().split()
+        stem = side.name[: -len("_digest" + integrity.SUFFIX)]
+        key = side.name[:64]
+        targets = ([cache / f"{stem}{Path(name).suffix}"] if stem != key else
+                   [p for p in files if p.name.startswith(f"{key}_") and p.suffix == Path(name).suffix])
+        assert len(targets) == 1 and targets[0].is_file(), f"{side.name}: no single file for its sidecar ({targets})"
+        assert sha256_of(targets[0]) == digest, f"{targets[0].name}: does not match its sidecar"
+        verified.add(targets[0])
     for path in files:
-        if path.name.endswith(integrity.SUFFIX):
-            target = path.with_name(path.name[: -len(integrity.SUFFIX)])
-            assert target.exists(), f"{path.name}: a sidecar without its file"
-            assert integrity.recorded(target) == sha256_of(target), f"{target.name}: does not match its sidecar"
-        elif path.suffix == ".json":
+        if path.suffix == ".json":
             json.loads(path.read_text())
         elif path.suffix in (".hdf5", ".h5"):
             with h5py.File(path, "r"):
                 pass
-            assert integrity.sidecar(path).exists(), f"{path.name}: no sidecar"
+        if path.suffix in (".hdf5", ".h5", ".pt"):
+            assert path in verified, f"{path.name}: no sidecar"
     return len(files)
 
 

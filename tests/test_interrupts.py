@@ -42,12 +42,19 @@ def _env(cache: Path) -> dict:
     return env
 
 
+def _alive(proc: psutil.Process) -> bool:
+    try:
+        return proc.is_running() and proc.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False
+
+
 def _processes_in(work: Path) -> list[psutil.Process]:
     """Every live process working in ``work`` (Snakemake, the jobs' shells, the jobs, their workers)."""
     found = []
     for proc in psutil.process_iter(["cwd"]):
         try:
-            if proc.info["cwd"] and Path(proc.info["cwd"]).is_relative_to(work) and proc.status() != "zombie":
+            if proc.info["cwd"] and Path(proc.info["cwd"]).is_relative_to(work) and _alive(proc):
                 found.append(proc)
         except (psutil.Error, ValueError):
             continue
@@ -103,15 +110,20 @@ def test_interrupts_end_every_process_of_the_run_and_the_rerun_completes(smoke_f
                 assert run.poll() is None, f"{case}: the run ended before a training and an evaluation overlapped"
                 assert time.monotonic() < deadline, f"{case}: no overlap of training and evaluation in 10 min"
                 time.sleep(0.2)
+            snakemake = psutil.Process(run.pid)
+            tree = [snakemake, *snakemake.children(recursive=True)]
             signalled = time.monotonic()
             for i, sig in enumerate(signals):
                 if i:
                     time.sleep(0.5)
                 os.killpg(run.pid, sig) if target == "group" else os.kill(run.pid, sig)
-            while _processes_in(work) and time.monotonic() - signalled < 10:
+
+            def left():  # Snakemake, what it had started, and anything else working in the run's folder
+                return sorted({p.pid for p in tree if _alive(p)} | {p.pid for p in _processes_in(work)})
+
+            while left() and time.monotonic() - signalled < 10:
                 time.sleep(0.1)
-            left = [p.pid for p in _processes_in(work)]
-            assert left == [], f"{case}: processes {left} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
+            assert left() == [], f"{case}: processes {left()} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
             print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
             assert run.wait(timeout=1) != 0
         finally:

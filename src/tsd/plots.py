@@ -151,9 +151,14 @@ def plot_convergence(arms: dict[str, dict], *, title: str):
 
 
 def save(fig, stem: str) -> list[str]:
-    """Save a figure as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``; return the paths."""
+    """Save a figure as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``; return the paths.
+
+    The PDF has no creation time: a figure's bytes depend only on what it shows, so two runs
+    that computed the same thing list the same sha256 in the manifest.
+    """
     paths = [f"{stem}.png", f"{stem}.pdf"]
     for path in paths:
-        fig.savefig(path, dpi=150, bbox_inches="tight")
+        metadata = {"CreationDate": None} if path.endswith(".pdf") else None
+        fig.savefig(path, dpi=150, bbox_inches="tight", metadata=metadata)
     plt.close(fig)
     return paths

@@ -20,6 +20,7 @@ float rounding of batched kernels).
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from collections import deque
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 
 from tsdpipe import robomimic_io, sim
 from tsdpipe.cli_util import write_json
+from tsdpipe.interrupts import die_with_parent
 
 EVAL_SEED_BASE = 10_000
 # Episodes per evaluation seed: the initial states of seeds s and s + 1 never overlap.
@@ -209,7 +211,8 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     if workers == 1:
         parts = [run_episodes(jobs[0])]
     else:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        # workers end with this process, even one killed by SIGKILL (tsdpipe/interrupts.py)
+        with mp.get_context("spawn").Pool(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             parts = pool.map(run_episodes, jobs)
     wall = time.perf_counter() - t0
     results = sorted((r for p in parts for r in p["results"]), key=lambda r: r["episode"])

@@ -122,8 +122,12 @@ def tsd_options():
 
 
 def set_options(values):
-    """`--set key=value` options (values as JSON, which the CLIs read as YAML), shell-quoted."""
-    return [f"--set {shlex.quote(f'{key}={json.dumps(value)}')}" for key, value in sorted(values.items())]
+    """`--set key=value` options, shell-quoted: strings as they are (``--config`` delivers nested
+    numbers as strings, which each CLI converts to its field's type), other values as JSON."""
+    return [
+        f"--set {shlex.quote(f'{key}={value if isinstance(value, str) else json.dumps(value)}')}"
+        for key, value in sorted(values.items())
+    ]
 
 
 def dataset_options():

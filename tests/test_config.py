@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import re
-
 import yaml
 
 from pipeline_helpers import REPO
@@ -96,8 +94,8 @@ def test_per_task_settings_and_per_dataset_seeds_reach_the_commands(tmp_path, sn
     b2 = sorted(line.split("--set seed=")[1].split()[0] for line in trains if "/B2/" in line)
     assert b2 == ["0", "1", "2"]
     assert sum("/B1/" in line for line in trains) == 1  # datasets not named keep policy.seeds
-    # --config delivers nested values as strings; the policy CLI coerces them to PolicyConfig's types
-    assert trains and all(re.search(r"train_steps=\"?7\"?'? ", line) for line in trains)
+    # --config delivers nested values as strings; they reach the CLI as the bare value
+    assert trains and all("--set train_steps=7 " in line for line in trains)
     # every policy, whatever its training seed, runs the same episodes: paired comparisons
     assert evals and all("--episodes 3 --seed 4 " in line for line in evals)
     assert any("tsdpipe.reports comparisons" in line for line in lines)

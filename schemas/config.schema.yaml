@@ -143,8 +143,10 @@ properties:
           so every demo's start (initial state and the motion out of it) and end (the motion that
           completes the task) are kept. salient_and_start: salient frames and first frames.
           salient: salient frames only (starts and ends far from a salient phase go first).
+          random_chunks: random contiguous chunks of the transitional frames (chunk_frames long),
+          drawn like the random baseline's.
         type: string
-        enum: [salient_and_ends, salient_and_start, salient]
+        enum: [salient_and_ends, salient_and_start, salient, random_chunks]
         default: salient_and_ends
       expansion:
         description: >

@@ -61,6 +61,19 @@ def test_condense_keeps_every_demo_start_and_end():
         ds.condense(salient, budget=6, seed=0, transitional="middle")
 
 
+def test_condense_with_random_transitional_chunks():
+    rng = np.random.default_rng(5)
+    salient = [rng.random(n) > 0.9 for n in (80, 60, 90)]
+    budget = sum(int(m.sum()) for m in salient) + 50
+    keep = ds.condense(salient, budget, seed=2, transitional="random_chunks", chunk_frames=10, min_frames=4)
+    assert sum(int(k.sum()) for k in keep) == budget
+    assert all(k[m].all() for k, m in zip(keep, salient))
+    extra = [k & ~m for k, m in zip(keep, salient)]
+    assert max(e - s for m in extra for s, e in ds.segments(m)) >= 8  # chunks, not scattered frames
+    again = ds.condense(salient, budget, seed=2, transitional="random_chunks", chunk_frames=10, min_frames=4)
+    assert all(np.array_equal(a, b) for a, b in zip(keep, again))
+
+
 def test_random_chunks_hit_the_count_exactly_and_are_contiguous():
     lengths = [50, 37, 80]
     masks = ds.random_chunks(lengths, 61, chunk_frames=8, seed=1)

@@ -124,7 +124,8 @@ class BuildParams:
     valid_fraction : share of source demos whose segments form ``mask/valid``.
     seed : seed of the subset draw, tie-breaking and random chunks.
     transitional : what the condensed datasets' transitional frames grow from (see
-        :func:`condense`): ``"salient_and_ends"``, ``"salient_and_start"`` or ``"salient"``.
+        :func:`condense`): ``"salient_and_ends"``, ``"salient_and_start"``, ``"salient"`` or
+        ``"random_chunks"``.
     """
 
     a_fraction: float = 0.5
@@ -161,11 +162,12 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
 
 
-TRANSITIONAL_RULES = ("salient_and_ends", "salient_and_start", "salient")
+TRANSITIONAL_RULES = ("salient_and_ends", "salient_and_start", "salient", "random_chunks")
 
 
 def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
-             transitional: str = "salient_and_ends") -> list[np.ndarray]:
+             transitional: str = "salient_and_ends", chunk_frames: int = 16,
+             min_frames: int = 1) -> list[np.ndarray]:
     """Keep every salient frame, then the transitional frames nearest to an anchor, up to ``budget``.
 
     Parameters
@@ -178,7 +180,9 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
         and the motion out of it) and end (the motion that completes the task) are kept like
         salient intervals; ``"salient_and_start"``: the salient frames and the first frames;
         ``"salient"``: the salient frames only (demos without any grow from their middle frame,
-        after every other demo's frames).
+        after every other demo's frames); ``"random_chunks"``: not grown, but random contiguous
+        chunks of ``chunk_frames`` of the transitional frames (runs of at least ``min_frames``),
+        as the random baseline draws them, so that no phase is dropped from every demo at once.
     """
     if transitional not in TRANSITIONAL_RULES:
         raise ValueError(f"datasets.transitional must be one of {TRANSITIONAL_RULES}, got {transitional!r}")
@@ -190,6 +194,13 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
         )
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
+    if transitional == "random_chunks":
+        gaps = [(d, s, e) for d, m in enumerate(salient) for s, e in segments(~np.asarray(m, dtype=bool))]
+        chunks = random_chunks([e - s for _, s, e in gaps], budget - n_salient, chunk_frames, seed, min_frames)
+        keep = [np.array(m, dtype=bool) for m in salient]
+        for (d, s, e), chunk in zip(gaps, chunks):
+            keep[d][s:e] |= chunk
+        return keep
     # Distance (frames) of each frame to the nearest anchor of its demo.
     distance = []
     for mask in salient:
@@ -304,8 +315,9 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
         if not 0.0 < params.budget_fraction <= 1.0:
             raise ValueError(f"datasets.budget_fraction must be in (0, 1] or null, got {params.budget_fraction}")
         budget = int(round(params.budget_fraction * sum(lengths)))
-    condensed, dropped = drop_short_runs(condense(salient, budget, params.seed, params.transitional),
-                                         params.min_segment_frames)
+    condensed, dropped = drop_short_runs(
+        condense(salient, budget, params.seed, params.transitional, params.chunk_frames, params.min_segment_frames),
+        params.min_segment_frames)
     if spec.kind == "tsd":
         return condensed, dropped
     n_frames = int(sum(int(m.sum()) for m in condensed))

@@ -105,8 +105,12 @@ def resumable(out_dir: str | Path, cfg: PolicyConfig, data: str | Path) -> tuple
 
 def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: bool = False,
           progress: bool = True, step_callback: Callable[[int, float], None] | None = None,
-          stop_after_s: float | None = None) -> dict:
+          stop_after_s: float | None = None, stop_at_step: int | None = None) -> dict:
     """Train a policy on a demo file; return the train.json summary.
+
+    stop_at_step : stop cleanly once ``stop_at_step`` optimizer steps are done, writing
+        checkpoint.pt and policy.pt (the EMA policy at that step); ``resume=True`` later continues
+        bit-exactly towards ``cfg.train_steps`` (benchmarks/recipe_study.py snapshots this way).
 
     step_callback : called as ``f(step, loss)`` after every completed optimizer step (after the
         step's checkpoint, if any) - tests use it to interrupt a run.
@@ -199,7 +203,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
                mininterval=1.0, dynamic_ncols=True)
     t_start = time.perf_counter()
     try:
-        while step < cfg.train_steps:
+        while step < cfg.train_steps and (stop_at_step is None or step < stop_at_step):
             t0 = time.perf_counter()
             batch = dataset.sample_batch(cfg.batch_size, data_gen, device)
             sync()

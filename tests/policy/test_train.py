@@ -54,6 +54,21 @@ def test_kill_and_resume_equals_uninterrupted(demo_file, tmp_path):
     assert all(torch.equal(cf["model"][k], cr["model"][k]) for k in cf["model"])
 
 
+def test_stop_at_step_snapshots_then_resumes_bit_exactly(demo_file, tmp_path):
+    cfg = tiny_config(train_steps=10, checkpoint_every=0)
+    full = train(cfg, demo_file, tmp_path / "full", progress=False)
+    part = train(cfg, demo_file, tmp_path / "cut", progress=False, stop_at_step=4)
+    assert part["steps"] == 4 and part["stopped_early"]
+    snapshot = torch.load(tmp_path / "cut" / "policy.pt", weights_only=False)
+    assert snapshot["step"] == 4
+    assert train(cfg, demo_file, tmp_path / "cut", resume=True, progress=False, stop_at_step=4)["steps_this_run"] == 0
+    resumed = train(cfg, demo_file, tmp_path / "cut", resume=True, progress=False)
+    assert resumed["resumed_from_step"] == 4 and resumed["steps"] == 10
+    assert resumed["loss_curve"] == full["loss_curve"]
+    wf, wr = _weights(tmp_path / "full" / "policy.pt"), _weights(tmp_path / "cut" / "policy.pt")
+    assert all(torch.equal(wf[k], wr[k]) for k in wf)
+
+
 def test_resume_with_other_config_is_refused(demo_file, tmp_path):
     cfg = tiny_config(train_steps=4, checkpoint_every=2)
     train(cfg, demo_file, tmp_path / "r", progress=False)

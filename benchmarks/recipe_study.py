@@ -62,6 +62,8 @@ RECIPES: dict[str, tuple[dict, int]] = {
     "w32_a4": ({"down_dims": [32, 64, 128], "n_action_steps": 4}, 10000),
     "w32_constant": ({"down_dims": [32, 64, 128], "lr_schedule": "constant"}, 10000),
 }
+# Success floors of issue 12 (pooled over the final runs), drawn for reference.
+FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}
 RECIPE_COLUMNS = ("down_dims", "horizon", "n_action_steps", "batch_size", "lr", "lr_schedule",
                   "prediction_type", "obs_keys")
 COLUMNS = ("task", "recipe", *RECIPE_COLUMNS, "train_steps", "step", "train_cpu_s", "eval_seed",
@@ -196,7 +198,7 @@ def plot(rows: list[dict], path: Path) -> None:
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
     if not tasks:
         return
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 4.3), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.6 * len(tasks), 5.4), squeeze=False)
     recipes = list(dict.fromkeys(r["recipe"] for r in rows))
     colours = {name: plt.cm.tab10(i % 10) for i, name in enumerate(recipes)}
     for ax, task in zip(axes[0], tasks):
@@ -209,12 +211,16 @@ def plot(rows: list[dict], path: Path) -> None:
             lo = [y_i - 100 * float(r["wilson_low"]) for y_i, r in zip(y, pts)]
             hi = [100 * float(r["wilson_high"]) - y_i for y_i, r in zip(y, pts)]
             p = pts[0]
-            label = (f"{name}: {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g}, "
-                     f"{p['prediction_type']}, a{p['n_action_steps']}")
+            label = (f"{name}: {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
+                     f"to {int(p['train_steps']) / 1000:g}k, {p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
             ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colours[name], label=label)
             for xi, yi, r in zip(x, y, pts):
-                ax.annotate(f"{int(r['step']) // 1000}k" if int(r["step"]) >= 1000 else r["step"], (xi, yi),
+                ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colours[name])
+        if task in FLOORS:
+            ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
+            ax.annotate(f"issue 12 floor {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",
+                        xytext=(3, 3), fontsize=7, color="grey")
         episodes = sorted({int(r["episodes"]) for r in rows if r["task"] == task})
         ax.set_title(f"{task} B3 (100 demos), {'/'.join(map(str, episodes))} episodes per point, eval seed "
                      f"{rows[0]['eval_seed']}", fontsize=9)
@@ -223,7 +229,7 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.set_ylim(-3, 103)
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="lower right")
+        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     fig.suptitle("Time to success per policy recipe (labels: optimizer steps)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

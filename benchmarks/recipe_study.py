@@ -23,7 +23,7 @@ panel per task). Runs (checkpoints, snapshots, evaluation JSONs) live in ``--wor
 (default ``.cache/recipe_study``, git-ignored). Rerunning skips every (task, recipe, step)
 already in the CSV with the same recipe fields, ``train_steps``, episodes and evaluation seed.
 
-    python benchmarks/recipe_study.py --tasks can --recipes default,w32,w32_sample,w32_bs128 \\
+    python benchmarks/recipe_study.py --tasks can --recipes default,w32,w32_sample,w32_bs128_lr2e-3 \\
         --snapshots 0.33,0.67,1 --episodes 30
     python benchmarks/recipe_study.py --plot-only
 """

@@ -199,11 +199,13 @@ def plot(rows: list[dict], path: Path) -> None:
     if not tasks:
         return
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.6 * len(tasks), 5.4), squeeze=False)
-    recipes = list(dict.fromkeys(r["recipe"] for r in rows))
-    colours = {name: plt.cm.tab10(i % 10) for i, name in enumerate(recipes)}
+    runs = list(dict.fromkeys((r["recipe"], r["train_steps"]) for r in rows))  # one line per run
+    colours = {run: plt.cm.tab10(i % 10) for i, run in enumerate(runs)}
     for ax, task in zip(axes[0], tasks):
-        for name in recipes:
-            pts = sorted((r for r in rows if r["task"] == task and r["recipe"] == name), key=lambda r: int(r["step"]))
+        for run in runs:
+            name = run[0]
+            pts = sorted((r for r in rows if r["task"] == task and (r["recipe"], r["train_steps"]) == run),
+                         key=lambda r: int(r["step"]))
             if not pts:
                 continue
             x = [float(r["train_cpu_s"]) / 60 for r in pts]
@@ -213,10 +215,10 @@ def plot(rows: list[dict], path: Path) -> None:
             p = pts[0]
             label = (f"{name}: {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
                      f"to {int(p['train_steps']) / 1000:g}k, {p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
-            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colours[name], label=label)
+            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colours[run], label=label)
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
-                            textcoords="offset points", xytext=(4, -10), fontsize=7, color=colours[name])
+                            textcoords="offset points", xytext=(4, -10), fontsize=7, color=colours[run])
         if task in FLOORS:
             ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
             ax.annotate(f"issue 12 floor {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",

@@ -8,7 +8,7 @@ import torch
 
 from policy import tensor_file
 from policy.fixtures import tiny_config
-from policy.model import POLICY_FORMAT
+from policy.model import POLICY_FORMAT, load_policy
 from policy.train import read_checkpoint, train
 
 
@@ -61,7 +61,7 @@ def test_stop_at_step_snapshots_then_resumes_bit_exactly(demo_file, tmp_path):
     full = train(cfg, demo_file, tmp_path / "full", progress=False)
     part = train(cfg, demo_file, tmp_path / "cut", progress=False, stop_at_step=4)
     assert part["steps"] == 4 and part["stopped_early"]
-    snapshot = torch.load(tmp_path / "cut" / "policy.pt", weights_only=False)
+    _, snapshot = load_policy(tmp_path / "cut" / "policy.pt", "cpu")
     assert snapshot["step"] == 4
     assert train(cfg, demo_file, tmp_path / "cut", resume=True, progress=False, stop_at_step=4)["steps_this_run"] == 0
     resumed = train(cfg, demo_file, tmp_path / "cut", resume=True, progress=False)

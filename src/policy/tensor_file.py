@@ -1,7 +1,7 @@
 """Policy and checkpoint files: safetensors containers of tensors plus JSON metadata.
 
-A file holds named tensors and two metadata strings: ``format`` (what kind of file it is, e.g.
-``tsd-diffusion-policy/2``) and ``meta`` (a JSON object). Reading parses only the safetensors
+A file holds named tensors and one metadata string, ``tsd``: a JSON object with ``format`` (what
+kind of file it is, e.g. ``tsd-diffusion-policy/2``) and ``meta`` (the file's other contents). Reading parses only the safetensors
 header (JSON) and raw tensor bytes, so a file received from elsewhere can hold wrong numbers but
 cannot run code. Files written by ``torch.save`` (pickles, the format before this one) are
 refused, unopened, with a message saying so.
@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 # First bytes of pickled files: torch.save's zip archive, and a pickle of protocol 2 or later.
+METADATA_KEY = "tsd"
 _ZIP_MAGIC = b"PK\x03\x04"
 _PICKLE_MAGIC = b"\x80"
 
@@ -34,8 +35,11 @@ def write(path: str | Path, tensors: dict[str, torch.Tensor], meta: dict, file_f
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
+        # One metadata entry: safetensors writes several in a per-process hash order, which
+        # would make the bytes (and sha256) of the same policy differ between runs.
+        header = json.dumps({"format": file_format, "meta": meta}, sort_keys=True)
         save_file({name: t.detach().cpu().contiguous() for name, t in tensors.items()}, str(tmp),
-                  metadata={"format": file_format, "meta": json.dumps(meta, sort_keys=True)})
+                  metadata={METADATA_KEY: header})
         with safe_open(str(tmp), framework="pt"):
             pass  # a short write leaves a file whose header names bytes it does not hold
         os.replace(tmp, path)
@@ -73,8 +77,12 @@ def read(path: str | Path, file_format: str, what: str) -> tuple[dict[str, torch
                          f"Expected {expected}: rebuild it with `python -m policy train`")
     try:
         with safe_open(str(path), framework="pt", device="cpu") as f:
-            metadata = f.metadata() or {}
-            found = metadata.get("format")
+            try:
+                header = json.loads((f.metadata() or {}).get(METADATA_KEY, "{}"))
+            except json.JSONDecodeError as err:
+                raise ValueError(f"{path}: its {METADATA_KEY!r} metadata is not valid JSON ({err}); "
+                                 f"expected {expected}") from None
+            found = header.get("format") if isinstance(header, dict) else None
             if found != file_format:
                 raise ValueError(f"{path}: a safetensors file of format {found!r}; expected {expected}")
             tensors = {name: f.get_tensor(name) for name in f.keys()}
@@ -82,12 +90,9 @@ def read(path: str | Path, file_format: str, what: str) -> tuple[dict[str, torch
         raise
     except Exception as err:  # noqa: BLE001 - safetensors' own error type for a malformed file
         raise ValueError(f"{path}: not {expected} ({type(err).__name__}: {err})") from None
-    try:
-        meta = json.loads(metadata.get("meta", ""))
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: its 'meta' metadata is not valid JSON ({err}); expected {expected}") from None
+    meta = header.get("meta")
     if not isinstance(meta, dict):
-        raise ValueError(f"{path}: its 'meta' metadata is not a JSON object; expected {expected}")
+        raise ValueError(f"{path}: its {METADATA_KEY!r} metadata has no 'meta' object; expected {expected}")
     return tensors, meta
 
 

@@ -134,8 +134,9 @@ def test_policy_file_holds_tensors_and_json_only(demo_file, tmp_path):
     run = tmp_path / "run"
     train(tiny_config(train_steps=3, checkpoint_every=0), demo_file, run, progress=False)
     with safe_open(str(run / "policy.pt"), framework="pt") as f:
-        meta = json.loads(f.metadata()["meta"])
-        assert f.metadata()["format"] == POLICY_FORMAT and meta["step"] == 3
+        header = json.loads(f.metadata()[tensor_file.METADATA_KEY])
+        meta = header["meta"]
+        assert header["format"] == POLICY_FORMAT and meta["step"] == 3
         assert "unet.final.1.weight" in f.keys()
     policy, loaded_meta = load_policy(run / "policy.pt", "cpu")
     assert loaded_meta["obs_keys"] == meta["obs_keys"] and loaded_meta["env_args"]["env_name"] == "Lift"
@@ -180,3 +181,14 @@ def test_checkpoint_restores_every_rng_state_exactly(tmp_path):
     assert restored.param_groups[0]["betas"] == optimizer.param_groups[0]["betas"]
     for a, b in zip(restored.state.values(), optimizer.state.values()):
         assert all(torch.equal(a[k], b[k]) for k in b)
+
+
+def test_the_same_contents_give_the_same_bytes_in_every_process(tmp_path):
+    """The file's sha256 is part of cache keys and manifests: no per-process ordering inside."""
+    script = ("import sys, torch; from policy import tensor_file; "
+              "tensor_file.write(sys.argv[1], {'b': torch.ones(2), 'a': torch.zeros(3)}, "
+              "{'z': 1, 'step': 2, 'obs_keys': ['x']}, 'test-format/1')")
+    paths = [tmp_path / f"file{i}.pt" for i in range(6)]
+    for path in paths:
+        subprocess.run([sys.executable, "-c", script, str(path)], check=True)
+    assert len({path.read_bytes() for path in paths}) == 1

@@ -1,8 +1,7 @@
 # Default configuration: `snakemake -j2 all` (or `make all`). Every key is documented, with its
 # default, in schemas/config.schema.yaml; the run stops before any job on an unknown key or a bad value.
-# Lift and Can fit the CPU budget (1 h 45 min on 2 cores; README, "Cost"). Square runs too, but
-# at 2000 steps its policies succeed 0-2% of the time for about an extra hour:
-# --config 'tasks=[lift,can,square]'.
+# Lift and Can (README, "Cost": projected about 2.5 h on 2 cores, not yet measured). Square runs
+# too (--config 'tasks=[lift,can,square]'), but its best recipe reached 33% at 5.5 CPU-min.
 tasks: [lift, can]
 
 demos:
@@ -10,13 +9,16 @@ demos:
   n_demos: 100
   seed: 0
 
-# TSD, datasets and policy sections take their defaults from the schema; see
-# schemas/config.schema.yaml. Training is the pipeline's main cost on a CPU:
-# 2000 steps of the default CPU policy take about 6 minutes on one core. Measured on
-# 100 scripted demos (B3, 50 episodes): Lift 96% at 2000 steps; Can 16% at 2000 and
-# 86% at 8000 steps; Square 0% at 2000 and 12% at 8000. Raise train_steps for Can and Square when the
-# CPU budget allows (about 4x the training time).
+# TSD and datasets sections take their defaults from the schema (schemas/config.schema.yaml).
+# Policy recipe from benchmarks/recipe_study.py (B3, 100 scripted demos, development evaluation
+# seed 1000, 30 episodes per point): the 32/64/128 UNet predicting the clean action sequence
+# ("sample") was the best per CPU-minute on Lift, Can and Square; Lift 97-100% at 1000 steps
+# (1.1 CPU-min), Can 70% at 5000 and 77% at 10000 steps (11 CPU-min), Square 33% at 5000.
+# B1, B2 and B3 get three training seeds each, so that comparisons.csv covers seed variation.
 policy:
+  params: {down_dims: [32, 64, 128], prediction_type: sample, train_steps: 1500}
+  tasks:
+    can: {params: {train_steps: 10000}}
   seeds: [0]
-  params: {train_steps: 2000}
+  seeds_by_dataset: {B1: [0, 1, 2], B2: [0, 1, 2], B3: [0, 1, 2]}
   episodes: 50

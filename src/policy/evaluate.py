@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import time
 from collections import deque
 from pathlib import Path
@@ -173,6 +174,70 @@ def run_episodes(job: dict) -> dict:
             "wall_s": time.perf_counter() - t_start}
 
 
+def _worker_main(job: dict, conn, parent_pid: int) -> None:
+    """Entry point of one evaluation process: its episodes' results, or the error, to ``conn``.
+
+    Ctrl-C reaches the whole process group: the parent handles it and ends the workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid)
+    try:
+        message = (True, run_episodes(job))
+    except BaseException as err:  # noqa: BLE001 - handed to the parent, which raises it
+        message = (False, err)
+    try:
+        conn.send(message)
+    except Exception:  # noqa: BLE001 - an exception that does not pickle
+        conn.send((False, RuntimeError(f"{type(message[1]).__name__}: {message[1]}")))
+    conn.close()
+
+
+def run_in_processes(jobs: list[dict]) -> list[dict]:
+    """:func:`run_episodes` of each job in its own spawned process, results in job order.
+
+    Each process has its own pipe, so a process that dies (SIGKILL, or the SIGTERM a stopping
+    workflow sends to every job process) cannot leave a shared queue locked: the parent sees
+    the pipe close and stops with an error naming the worker. Whatever ends the parent's wait
+    (a worker's error, SIGINT/SIGTERM as ``Interrupted``) kills the remaining workers first.
+    Workers also end with the parent, even one killed by SIGKILL (tsdpipe/interrupts.py).
+    """
+    from multiprocessing.connection import wait
+
+    context = mp.get_context("spawn")
+    processes, pipes = [], {}
+    try:
+        for index, job in enumerate(jobs):
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=_worker_main, args=(job, send, os.getpid()), daemon=True)
+            process.start()
+            send.close()
+            processes.append(process)
+            pipes[index] = receive
+        parts: list = [None] * len(jobs)
+        while pipes:
+            ready = set(wait(list(pipes.values())))
+            for index, pipe in list(pipes.items()):
+                if pipe not in ready:
+                    continue
+                try:
+                    ok, value = pipe.recv()
+                except EOFError:
+                    processes[index].join(timeout=5)
+                    raise RuntimeError(f"evaluation worker {index} ended without a result "
+                                       f"(exit code {processes[index].exitcode})") from None
+                if not ok:
+                    raise value
+                parts[index] = value
+                del pipes[index]
+        return parts
+    finally:
+        for process in processes:
+            if process.is_alive():
+                process.kill()
+        for process in processes:
+            process.join(timeout=5)
+
+
 def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int = 0, *,
              out: str | Path | None = None, workers: int = 1, envs_per_worker: int | None = None,
              max_steps: int | None = None, device: str = "auto", num_inference_steps: int | None = None,
@@ -211,9 +276,7 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     if workers == 1:
         parts = [run_episodes(jobs[0])]
     else:
-        # workers end with this process, even one killed by SIGKILL (tsdpipe/interrupts.py)
-        with mp.get_context("spawn").Pool(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
-            parts = pool.map(run_episodes, jobs)
+        parts = run_in_processes(jobs)
     wall = time.perf_counter() - t0
     results = sorted((r for p in parts for r in p["results"]), key=lambda r: r["episode"])
     successes = sum(r["success"] for r in results)

@@ -28,3 +28,16 @@ def test_evaluate_with_worker_processes(demo_file, tmp_path):
                        out=tmp_path / "e.json", workers=2, max_steps=3)
     assert [e["episode"] for e in summary["per_episode"]] == [0, 1]
     assert summary["workers"] == 2 and all(e["steps"] == 3 for e in summary["per_episode"])
+
+
+def test_a_worker_error_reaches_the_parent_and_no_worker_is_left(tmp_path):
+    import multiprocessing as mp
+
+    import pytest
+
+    from policy.evaluate import run_in_processes
+
+    jobs = [{"policy": str(tmp_path / f"missing{i}.pt")} for i in range(2)]
+    with pytest.raises(FileNotFoundError, match="missing0.pt|missing1.pt"):
+        run_in_processes(jobs)
+    assert mp.active_children() == []

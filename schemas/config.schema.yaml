@@ -138,16 +138,15 @@ properties:
         default: 0
       transitional:
         description: >
-          What the transitional frames of TSD-condensed datasets grow from, nearest first, until the
-          budget is met. salient_and_ends: the salient frames and each demo's first and last frames,
-          so every demo's start (initial state and the motion out of it) and end (the motion that
-          completes the task) are kept. salient_and_start: salient frames and first frames.
-          salient: salient frames only (starts and ends far from a salient phase go first).
-          random_chunks: random contiguous chunks of the transitional frames (chunk_frames long),
-          drawn like the random baseline's.
+          How the transitional frames of TSD-condensed datasets are chosen, up to the budget.
+          random_chunks: random contiguous chunks (chunk_frames long) of the non-salient frames, drawn
+          like the random baseline's, so no phase is dropped from every demo at once. The others grow
+          outward, nearest first, from anchors: salient_and_ends (the salient frames and each demo's
+          first and last frames), salient_and_start (salient and first frames), salient (salient
+          frames only).
         type: string
-        enum: [salient_and_ends, salient_and_start, salient, random_chunks]
-        default: salient_and_ends
+        enum: [random_chunks, salient_and_ends, salient_and_start, salient]
+        default: random_chunks
       expansion:
         description: >
           Budget of the expansion datasets (A3_expand_salient, A3_expand_full). The held-out demos

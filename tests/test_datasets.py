@@ -41,11 +41,11 @@ def test_condense_keeps_salient_and_grows_outward_to_the_budget():
 
 
 def test_condense_keeps_every_demo_start_and_end():
-    """The default grows transitional frames from the salient frames and from each demo's ends."""
+    """salient_and_ends grows transitional frames from the salient frames and each demo's ends."""
     salient = [np.zeros(40, bool), np.zeros(30, bool), np.zeros(12, bool)]
     salient[0][30:34] = True
     salient[1][20:22] = True
-    keep = ds.condense(salient, budget=6 + 6 + 10, seed=0)  # salient, 6 end frames, then distance 1
+    keep = ds.condense(salient, budget=6 + 6 + 10, seed=0, transitional="salient_and_ends")  # + 6 ends + distance 1
     assert sum(int(k.sum()) for k in keep) == 22
     assert keep[0][30:34].all() and keep[1][20:22].all()
     assert all(k[0] and k[-1] for k in keep)  # every start and end, also of the demo without salient frames
@@ -55,17 +55,20 @@ def test_condense_keeps_every_demo_start_and_end():
     assert ds.segments(start_only[0]) == [(0, 2), (29, 35)]
     old = ds.condense(salient, budget=22, seed=0, transitional="salient")
     assert not any(k[0] for k in old)  # the salient-only rule: starts far from salient frames go first
-    only_salient = ds.condense(salient, budget=6, seed=0)
-    assert sum(int(k.sum()) for k in only_salient) == 6 and not any(k[0] for k in only_salient)
+    for rule in ds.TRANSITIONAL_RULES:  # a budget of the salient count keeps nothing else
+        only_salient = ds.condense(salient, budget=6, seed=0, transitional=rule)
+        assert sum(int(k.sum()) for k in only_salient) == 6 and not any(k[0] for k in only_salient)
     with pytest.raises(ValueError, match="transitional"):
         ds.condense(salient, budget=6, seed=0, transitional="middle")
 
 
 def test_condense_with_random_transitional_chunks():
-    rng = np.random.default_rng(5)
-    salient = [rng.random(n) > 0.9 for n in (80, 60, 90)]
-    budget = sum(int(m.sum()) for m in salient) + 50
-    keep = ds.condense(salient, budget, seed=2, transitional="random_chunks", chunk_frames=10, min_frames=4)
+    salient = [np.zeros(n, bool) for n in (80, 60, 90)]
+    salient[0][10:16] = salient[0][50:56] = salient[1][30:36] = salient[2][70:76] = True
+    salient[2][0] = True  # a 1-frame salient run: widened to min_frames, not dropped later
+    budget = sum(int(m.sum()) for m in salient) + 3 + 50
+    keep = ds.condense(salient, budget, seed=2, chunk_frames=10, min_frames=4)  # the default rule
+    assert keep[2][:4].all()
     assert sum(int(k.sum()) for k in keep) == budget
     assert all(k[m].all() for k, m in zip(keep, salient))
     extra = [k & ~m for k, m in zip(keep, salient)]

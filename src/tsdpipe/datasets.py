@@ -18,18 +18,19 @@ Names
     (B minus A) / plus as many frames of whole held-out demos. Built together by
     :mod:`tsdpipe.expansion` (they need the simulator), not by :func:`build`.
 
-How transitional frames are chosen for ``2``: by their distance in frames to the nearest anchor
-of the same demo, nearest first (ties broken by a seeded shuffle); the anchors are the salient
-frames and the demo's first and last frames (``transitional: salient_and_ends``, the default). Salient
-intervals therefore grow outward evenly into their approach and departure motion, the context a
-policy needs to enter and leave a precise phase; every demo's start and end grow the same way,
-so the dataset shows the initial states a rollout begins from, the motion out of them and the
-motion that completes the task; and a demo's mid-transit frames, farthest from any anchor, are
-the first dropped. Growing from salient frames alone (``transitional: salient``) drops the
-starts and ends first wherever they are far from a salient phase: on 100 scripted Lift demos B2
-then kept the first frame of 27 demos and B2_no_agile of none (README, "Condensed datasets"). ``starts_kept`` in the frame table counts the source demos whose first frame is
-kept. With the budget at the salient count (``budget_fraction: null``) nothing transitional is
-kept.
+How transitional frames are chosen for ``2`` (``transitional``): by default as random contiguous
+chunks of ``chunk_frames`` frames of the non-salient frames, drawn like the random baseline's
+(``random_chunks``), until the budget is met. The alternatives grow transitional frames outward
+from anchors, nearest first: from the salient frames (``salient``, the rule before), plus each
+demo's first frame (``salient_and_start``) or first and last frames (``salient_and_ends``).
+Growing outward drops the same phases from every demo at once: the starts and ends far from a
+salient phase (on 100 scripted Lift demos ``salient`` kept the first frame of 27 demos in B2 and
+of none in B2_no_agile), and with anchors at the ends the middle of every transit. Random chunks
+leave every phase covered by most demos; measured on held-out evaluation seed 1000, Lift
+B2_no_agile reached 20% / 56% / 96% with ``salient`` / ``salient_and_ends`` / ``random_chunks``
+(README, "Condensed datasets"). ``starts_kept`` in the frame table counts the source demos whose
+first frame is kept. With the budget at the salient count (``budget_fraction: null``) nothing
+transitional is kept.
 
 Every kept contiguous run of frames (a *segment*) becomes its own demo, named contiguously
 ``demo_0 ... demo_{N-1}``, with attrs ``source_demo``, ``source_start`` and ``source_end``
@@ -135,7 +136,7 @@ class BuildParams:
     min_segment_frames: int = 4
     valid_fraction: float = 0.1
     seed: int = 0
-    transitional: str = "salient_and_ends"
+    transitional: str = "random_chunks"
 
 
 def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
@@ -162,11 +163,11 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
 
 
-TRANSITIONAL_RULES = ("salient_and_ends", "salient_and_start", "salient", "random_chunks")
+TRANSITIONAL_RULES = ("random_chunks", "salient_and_ends", "salient_and_start", "salient")
 
 
 def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
-             transitional: str = "salient_and_ends", chunk_frames: int = 16,
+             transitional: str = "random_chunks", chunk_frames: int = 16,
              min_frames: int = 1) -> list[np.ndarray]:
     """Keep every salient frame, then the transitional frames nearest to an anchor, up to ``budget``.
 
@@ -175,14 +176,16 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     salient : one boolean (T_i,) mask per demo.
     budget : total frames to keep; at least the number of salient frames.
     seed : seed of the tie-breaking shuffle.
-    transitional : what transitional frames grow from. ``"salient_and_ends"``: the salient
+    transitional : how transitional frames are chosen. ``"random_chunks"`` (default): random
+        contiguous chunks of ``chunk_frames`` of the transitional frames (runs of at least
+        ``min_frames``), as the random baseline draws them, so that no phase of the task is
+        dropped from every demo at once. The others grow outward from anchors, nearest first:
+        ``"salient_and_ends"``: the salient
         frames and each demo's first and last frames, so every demo's start (the initial state
         and the motion out of it) and end (the motion that completes the task) are kept like
         salient intervals; ``"salient_and_start"``: the salient frames and the first frames;
         ``"salient"``: the salient frames only (demos without any grow from their middle frame,
-        after every other demo's frames); ``"random_chunks"``: not grown, but random contiguous
-        chunks of ``chunk_frames`` of the transitional frames (runs of at least ``min_frames``),
-        as the random baseline draws them, so that no phase is dropped from every demo at once.
+        after every other demo's frames).
     """
     if transitional not in TRANSITIONAL_RULES:
         raise ValueError(f"datasets.transitional must be one of {TRANSITIONAL_RULES}, got {transitional!r}")
@@ -195,9 +198,15 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
     if transitional == "random_chunks":
-        gaps = [(d, s, e) for d, m in enumerate(salient) for s, e in segments(~np.asarray(m, dtype=bool))]
-        chunks = random_chunks([e - s for _, s, e in gaps], budget - n_salient, chunk_frames, seed, min_frames)
-        keep = [np.array(m, dtype=bool) for m in salient]
+        # salient runs shorter than a kept segment are widened to min_frames first, so
+        # that the later drop of short runs cannot take salient frames away
+        keep = [_widen_short_runs(np.asarray(m, dtype=bool), min_frames) for m in salient]
+        owed = budget - int(sum(int(k.sum()) for k in keep))
+        if owed < 0:
+            raise ValueError(f"datasets.budget_fraction gives a budget of {budget} frames, below the salient "
+                             f"frames widened to datasets.min_segment_frames ({budget - owed})")
+        gaps = [(d, s, e) for d, k in enumerate(keep) for s, e in segments(~k)]
+        chunks = random_chunks([e - s for _, s, e in gaps], owed, chunk_frames, seed, min_frames)
         for (d, s, e), chunk in zip(gaps, chunks):
             keep[d][s:e] |= chunk
         return keep
@@ -221,6 +230,18 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     keep = np.zeros(total, dtype=bool)
     keep[order[:budget]] = True
     return np.split(keep, np.cumsum([len(m) for m in salient])[:-1])
+
+
+def _widen_short_runs(mask: np.ndarray, min_frames: int) -> np.ndarray:
+    """``mask`` with every True run shorter than ``min_frames`` widened to it (less at a demo's edges)."""
+    out = mask.copy()
+    for start, end in segments(mask):
+        short = min_frames - (end - start)
+        if short > 0:
+            lo = max(0, start - short // 2)
+            hi = min(len(mask), lo + min_frames)
+            out[max(0, hi - min_frames):hi] = True
+    return out
 
 
 def random_chunks(lengths: Sequence[int], n_frames: int, chunk_frames: int, seed: int,

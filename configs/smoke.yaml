@@ -13,6 +13,7 @@ datasets:
 
 policy:
   seeds: [0]
+  seeds_by_dataset: {B1: [0], B2: [0], B3: [0]}   # config.yaml's three seeds, cut to one
   params: {train_steps: 40, batch_size: 32, checkpoint_every: 20, down_dims: [16, 32], log_every: 10}
   episodes: 2
   eval_workers: 1

@@ -69,6 +69,9 @@ def test_condense_with_random_transitional_chunks():
     budget = sum(int(m.sum()) for m in salient) + 3 + 50
     keep = ds.condense(salient, budget, seed=2, chunk_frames=10, min_frames=4)  # the default rule
     assert keep[2][:4].all()
+    # a budget of the salient count keeps the salient frames alone (no room to widen)
+    only = ds.condense(salient, sum(int(m.sum()) for m in salient), seed=2, chunk_frames=10, min_frames=4)
+    assert all(np.array_equal(k, m) for k, m in zip(only, salient))
     assert sum(int(k.sum()) for k in keep) == budget
     assert all(k[m].all() for k, m in zip(keep, salient))
     extra = [k & ~m for k, m in zip(keep, salient)]

@@ -5,8 +5,8 @@ evaluation seed ``s`` starts from ``sim.reset_to_seed(env, 10_000 + i + 1000*s)`
 initial state for every policy evaluated with that seed, whatever its dataset or training seed,
 so comparisons between policies are paired episode by episode. The scripted demos come from
 other (hashed) seeds, so evaluation scenes are distinct from the training demos. An environment
-is built once per lockstep slot and reused for the slot's later episodes. An episode ends at the task's own success check
-(``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
+is built once per lockstep slot and reused for the slot's later episodes. An episode ends at the
+task's own success check (``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
 
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
 lockstep; at every chunk boundary the policy is called once for all active environments, then

@@ -26,9 +26,8 @@ demo's first frame (``salient_and_start``) or first and last frames (``salient_a
 Growing outward drops the same phases from every demo at once: the starts and ends far from a
 salient phase (on 100 scripted Lift demos ``salient`` kept the first frame of 27 demos in B2 and
 of none in B2_no_agile), and with anchors at the ends the middle of every transit. Random chunks
-leave every phase covered by most demos; measured on held-out evaluation seed 1000, Lift
-B2_no_agile reached 20% / 56% / 96% with ``salient`` / ``salient_and_ends`` / ``random_chunks``
-(README, "Condensed datasets"). ``starts_kept`` in the frame table counts the source demos whose
+leave every phase covered by most demos (measured success per rule: README, "Condensed
+datasets"). ``starts_kept`` in the frame table counts the source demos whose
 first frame is kept. With the budget at the salient count (``budget_fraction: null``) nothing
 transitional is kept.
 
@@ -124,9 +123,8 @@ class BuildParams:
     min_segment_frames : kept segments shorter than this are dropped (and counted).
     valid_fraction : share of source demos whose segments form ``mask/valid``.
     seed : seed of the subset draw, tie-breaking and random chunks.
-    transitional : what the condensed datasets' transitional frames grow from (see
-        :func:`condense`): ``"salient_and_ends"``, ``"salient_and_start"``, ``"salient"`` or
-        ``"random_chunks"``.
+    transitional : how the condensed datasets' transitional frames are chosen (see
+        :func:`condense` and :data:`TRANSITIONAL_RULES`).
     """
 
     a_fraction: float = 0.5
@@ -169,7 +167,7 @@ TRANSITIONAL_RULES = ("random_chunks", "salient_and_ends", "salient_and_start", 
 def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
              transitional: str = "random_chunks", chunk_frames: int = 16,
              min_frames: int = 1) -> list[np.ndarray]:
-    """Keep every salient frame, then the transitional frames nearest to an anchor, up to ``budget``.
+    """Keep every salient frame, then transitional frames (see ``transitional``) up to ``budget``.
 
     Parameters
     ----------
@@ -198,13 +196,12 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
     if transitional == "random_chunks":
-        # salient runs shorter than a kept segment are widened to min_frames first, so
-        # that the later drop of short runs cannot take salient frames away
+        # salient runs shorter than a kept segment are widened to min_frames first, where the
+        # budget allows, so that the later drop of short runs cannot take salient frames away
         keep = [_widen_short_runs(np.asarray(m, dtype=bool), min_frames) for m in salient]
         owed = budget - int(sum(int(k.sum()) for k in keep))
-        if owed < 0:
-            raise ValueError(f"datasets.budget_fraction gives a budget of {budget} frames, below the salient "
-                             f"frames widened to datasets.min_segment_frames ({budget - owed})")
+        if owed < 0:  # e.g. budget_fraction null: salient frames only, as with the other rules
+            keep, owed = [np.array(m, dtype=bool) for m in salient], budget - n_salient
         gaps = [(d, s, e) for d, k in enumerate(keep) for s, e in segments(~k)]
         chunks = random_chunks([e - s for _, s, e in gaps], owed, chunk_frames, seed, min_frames)
         for (d, s, e), chunk in zip(gaps, chunks):

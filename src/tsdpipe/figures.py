@@ -101,6 +101,9 @@ def comparison_forest(comparisons: pd.DataFrame):
                                                     [100 * (row["ci_high"] - row["diff"])]],
                         fmt="o", color=colour, mfc=colour if row["resolved"] else "white", capsize=3, ms=7)
         ax.axvline(0, color="black", lw=0.8)
+        # at least +-10 pp, so that a degenerate interval is not drawn on a +-0.05 pp axis
+        span = max([10.0, *(100 * rows[["ci_low", "ci_high"]].abs().to_numpy().ravel() + 5)])
+        ax.set_xlim(-span, span)
         ax.set_yticks(range(len(labels)), labels)
         ax.set_ylim(len(labels) - 0.5, -0.5)
         ax.set_xlabel("difference in success (percentage points)")

@@ -27,7 +27,7 @@ from policy.config import load_config, parse_set
 from policy.evaluate import evaluate
 from policy.fixtures import write_random_demo_file
 from policy.train import train
-from tsdpipe import robomimic_io, sim
+from tsdcore import robomimic_io, sim
 
 
 def raw_env_rate(env_args: dict, steps: int) -> float:

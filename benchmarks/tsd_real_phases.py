@@ -21,8 +21,8 @@ import sys
 import numpy as np
 
 from tsd.agile import savgol_derivative
-from tsd.saliency_file import read_masks
-from tsdpipe import robomimic_io
+from tsdcore.saliency_file import read_masks
+from tsdcore import robomimic_io
 
 PHASES = ("start rest", "grasp", "placement", "transit", "end rest")
 

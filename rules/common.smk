@@ -13,7 +13,8 @@ from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
-from tsdpipe import codedigest, interrupts, runlock
+from tsdcore import interrupts
+from tsdpipe import codedigest, runlock
 from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
 from tsdpipe.datasets import DATASETS, SLICED_DATASETS
 
@@ -48,7 +49,7 @@ if RUNNING:
         raise WorkflowError(str(_err))
 
 # Snakemake lets running jobs finish when interrupted: on Ctrl-C or SIGTERM, stop them and their
-# worker processes at once (tsdpipe/interrupts.py).
+# worker processes at once (tsdcore/interrupts.py).
 onstart:
     interrupts.stop_jobs_on_interrupt()
 

@@ -41,7 +41,7 @@ def deterministic_outputs(workdir: Path) -> dict[str, str]:
     Demos, saliency masks, datasets, policies and the frame and success tables; not the JSON
     summaries (they hold wall times) nor the figures (they embed matplotlib metadata).
     """
-    from tsdpipe.download import sha256_of
+    from tsdcore.integrity import sha256_of
 
     res = workdir / "results" / "smoke"
     files = [*res.glob("*/demos.hdf5"), *res.glob("*/saliency.h5"), *res.glob("*/datasets/*.hdf5"),

@@ -20,13 +20,13 @@ from policy.__main__ import main as policy_main
 from policy.fixtures import tiny_config
 from policy.train import train
 from tsd.__main__ import main as tsd_main
-from tsdpipe import integrity, robomimic_io
-from tsdpipe.cli_util import run_cli
+from tsdcore import integrity, robomimic_io
+from tsdcore.cli_util import run_cli
 from tsdpipe.datasets import main as datasets_main
 from tsdpipe.demos import main as demos_main
 from tsdpipe.expansion import main as expansion_main
 from tsdpipe.reports import main as reports_main
-from tsdpipe.sim import env_args_for
+from tsdcore.sim import env_args_for
 
 T = 30
 

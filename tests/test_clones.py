@@ -27,8 +27,8 @@ import robosuite
 from pipeline_helpers import SMOKE_DATASETS, deterministic_outputs
 from test_code_digest import _clone
 from test_pipeline_cache import check_smoke_outputs, computed
-from tsdpipe import integrity
-from tsdpipe.download import sha256_of
+from tsdcore import integrity
+from tsdcore.integrity import sha256_of
 
 
 def _venv_with_own_robosuite(dest: Path) -> Path:

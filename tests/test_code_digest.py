@@ -149,7 +149,7 @@ def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_
     # narrow keys: the demos do not import the policy, the datasets do not import the detector
     assert not any(p.is_relative_to(src / "policy") for p in needs["demos"] | needs["dataset"])
     assert not any(p.is_relative_to(src / "tsd") for p in needs["dataset"] | needs["expansion_datasets"])
-    assert src / "tsdpipe" / "saliency_file.py" in needs["dataset"]
+    assert src / "tsdcore" / "saliency_file.py" in needs["dataset"]
 
     lock = clone / "requirements.lock"
     lock.write_text(lock.read_text() + "# probe\n")

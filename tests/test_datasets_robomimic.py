@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tsdpipe import datasets as ds
-from tsdpipe import robomimic_io as rio
+from tsdcore import robomimic_io as rio
 from test_robomimic_io import make_demo
 
 robomimic_dataset = pytest.importorskip("robomimic.utils.dataset", reason="robomimic 0.3.0 (make venv installs it)")

@@ -12,8 +12,9 @@ import pytest
 
 from tsdpipe import datasets as ds
 from tsdpipe import expansion as ex
-from tsdpipe import robomimic_io as rio
-from tsdpipe import scripted, sim
+from tsdcore import robomimic_io as rio
+from tsdcore import sim
+from tsdpipe import scripted
 
 SEED = 3
 

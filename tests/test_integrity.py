@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from tsdpipe import integrity, robomimic_io
-from tsdpipe.sim import env_args_for
+from tsdcore import integrity, robomimic_io
+from tsdcore.sim import env_args_for
 
 
 def _demo(n=5):
@@ -64,7 +64,7 @@ def test_check_and_repair_remove_the_cache_entry_behind_a_symlink(tmp_path):
     ok, corrupted = integrity.check_tree(results)
     assert ok == [good] and [p for p, _ in corrupted] == [link]
 
-    cli = [sys.executable, "-m", "tsdpipe.integrity", "check", str(results)]
+    cli = [sys.executable, "-m", "tsdcore.integrity", "check", str(results)]
     plain = subprocess.run(cli, capture_output=True, text=True)
     assert plain.returncode == 1 and f"corrupted: {link}" in plain.stderr and bad.exists()
     repaired = subprocess.run(cli + ["--repair"], capture_output=True, text=True)

@@ -135,7 +135,7 @@ def test_interrupts_end_every_process_of_the_run_and_the_rerun_completes(smoke_f
             run.wait()
         # nothing half-written: no temporary file, every artifact matches its sidecar
         assert not list((work / "results").rglob("*.tmp")), case
-        check = subprocess.run([sys.executable, "-m", "tsdpipe.integrity", "check", str(work / "results")],
+        check = subprocess.run([sys.executable, "-m", "tsdcore.integrity", "check", str(work / "results")],
                                capture_output=True, text=True)
         assert check.returncode == 0, (case, check.stderr)
 
@@ -154,7 +154,7 @@ def test_sigterm_to_a_stage_cli_unwinds_it_and_removes_its_temporary_file(tmp_pa
     script.write_text(
         "import sys, time\n"
         "from pathlib import Path\n"
-        "from tsdpipe.cli_util import run_cli\n"
+        "from tsdcore.cli_util import run_cli\n"
         "def main(argv):\n"
         "    tmp = Path(sys.argv[1])\n"
         "    tmp.write_text('partial')\n"
@@ -178,7 +178,7 @@ def test_a_worker_that_called_die_with_parent_ends_when_its_parent_is_killed():
     parent = _python(
         "import subprocess, sys, time\n"
         "child = subprocess.Popen([sys.executable, '-c', 'import os, sys, time; "
-        "from tsdpipe.interrupts import die_with_parent; die_with_parent(int(sys.argv[1])); "
+        "from tsdcore.interrupts import die_with_parent; die_with_parent(int(sys.argv[1])); "
         "print(os.getpid(), flush=True); time.sleep(60)', str(__import__('os').getpid())], stdout=sys.stdout)\n"
         "time.sleep(60)\n")
     worker = psutil.Process(int(parent.stdout.readline()))
@@ -193,7 +193,7 @@ def test_stop_jobs_on_interrupt_ends_every_descendant_then_hands_the_signal_on(s
     # like Snakemake: a main process whose jobs are shells running a program with workers
     main = _python(
         "import signal, subprocess\n"
-        "from tsdpipe.interrupts import stop_jobs_on_interrupt\n"
+        "from tsdcore.interrupts import stop_jobs_on_interrupt\n"
         "signal.signal(signal.SIGTERM, lambda *a: print('handed on', flush=True))\n"
         "stop_jobs_on_interrupt(grace_s=2)\n"
         "job = subprocess.Popen(['/bin/bash', '-c', 'sleep 60 & sleep 60 & trap \"\" TERM; while :; do sleep 0.2; done'])\n"

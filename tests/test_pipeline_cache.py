@@ -17,8 +17,8 @@ import pytest
 from PIL import Image
 
 from pipeline_helpers import SMOKE_CONFIG, SMOKE_DATASETS, run_snakemake
-from tsdpipe import robomimic_io
-from tsdpipe.validate import validate_demo_file
+from tsdcore import robomimic_io
+from tsdcore.validate import validate_demo_file
 
 
 def computed(log: str) -> set[str]:
@@ -129,7 +129,7 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
                               "--out", str(tmp_path / "refused")], capture_output=True, text=True)
     assert refused.returncode == 2 and "B2.hdf5" in refused.stderr and "corrupted" in refused.stderr
     assert not (tmp_path / "refused" / "policy.pt").exists()
-    check = subprocess.run([sys.executable, "-m", "tsdpipe.integrity", "check", str(work / "results"), "--repair"],
+    check = subprocess.run([sys.executable, "-m", "tsdcore.integrity", "check", str(work / "results"), "--repair"],
                            capture_output=True, text=True)
     assert check.returncode == 0 and f"corrupted: {corrupted}" in check.stderr, check.stderr
     assert not corrupted.exists() and not entry.exists()

@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from tsdpipe import robomimic_io as rio
+from tsdcore import robomimic_io as rio
 
 
 def make_demo(length: int, seed: int = 0, action_dim: int = 7) -> rio.Demo:

@@ -17,9 +17,10 @@ import h5py
 import numpy as np
 import pytest
 
-from tsdpipe import download, robomimic_io
+from tsdcore import robomimic_io
+from tsdpipe import download
 from tsdpipe.sources import robomimic as rm
-from tsdpipe.validate import DemoFileError, validate_demo_file
+from tsdcore.validate import DemoFileError, validate_demo_file
 
 LEGACY_CONTROLLER = {
     "type": "OSC_POSE", "input_max": 1, "input_min": -1,

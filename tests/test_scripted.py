@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import robosuite
 
-from tsdpipe import sim
+from tsdcore import sim
 from tsdpipe.scripted import NOT_IMPLEMENTED, generate_demos, replay_check
 
 SEED = 7

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tsdpipe import sim
+from tsdcore import sim
 
 
 def _rollout(env, seed: int, steps: int = 15) -> np.ndarray:

@@ -13,8 +13,8 @@ import h5py
 import numpy as np
 import pytest
 
-from tsd.saliency_file import FORMAT, read_arm, read_masks
-from tsdpipe import integrity, sim
+from tsdcore.saliency_file import FORMAT, read_arm, read_masks
+from tsdcore import integrity, sim
 
 
 def test_hdf5_external_storage_really_reads_another_file(tmp_path):

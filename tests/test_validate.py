@@ -13,8 +13,8 @@ import h5py
 import numpy as np
 import pytest
 
-from tsdpipe import robomimic_io, sim
-from tsdpipe.validate import DemoFileError, validate_demo_file
+from tsdcore import robomimic_io, sim
+from tsdcore.validate import DemoFileError, validate_demo_file
 
 T = 6  # samples per demo
 

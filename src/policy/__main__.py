@@ -11,7 +11,7 @@ import json
 import sys
 from typing import Sequence
 
-from tsdpipe.cli_util import run_cli
+from tsdcore.cli_util import run_cli
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -50,13 +50,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _tags(items: Sequence[str]) -> dict:
-    from tsdpipe.cli_util import parse_key_values
+    from tsdcore.cli_util import parse_key_values
 
     return parse_key_values(items, "--tag")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     args = _parser().parse_args(argv)
     validate_demo_file(args.data)

@@ -276,7 +276,7 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
 
 def parse_set(items: Sequence[str]) -> dict[str, str]:
     """``["lr=3e-4", "down_dims=64,128,256"]`` -> dict; ValueError for an item without '='."""
-    from tsdpipe.cli_util import parse_key_values
+    from tsdcore.cli_util import parse_key_values
 
     return parse_key_values(items)
 

@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from tsdpipe import robomimic_io, sim
+from tsdcore import robomimic_io, sim
 
 
 def obs_keys_for(cfg, env_args: dict | None) -> list[str]:

@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tsdpipe import robomimic_io, sim
-from tsdpipe.cli_util import write_json
-from tsdpipe.interrupts import die_with_parent
+from tsdcore import robomimic_io, sim
+from tsdcore.cli_util import write_json
+from tsdcore.interrupts import die_with_parent
 
 EVAL_SEED_BASE = 10_000
 # Episodes per evaluation seed: the initial states of seeds s and s + 1 never overlap.
@@ -199,7 +199,7 @@ def run_in_processes(jobs: list[dict]) -> list[dict]:
     workflow sends to every job process) cannot leave a shared queue locked: the parent sees
     the pipe close and stops with an error naming the worker. Whatever ends the parent's wait
     (a worker's error, SIGINT/SIGTERM as ``Interrupted``) kills the remaining workers first.
-    Workers also end with the parent, even one killed by SIGKILL (tsdpipe/interrupts.py).
+    Workers also end with the parent, even one killed by SIGKILL (tsdcore/interrupts.py).
     """
     from multiprocessing.connection import wait
 

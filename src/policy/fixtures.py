@@ -1,6 +1,6 @@
 """Tiny real demo files for tests and benchmarks: random-action robosuite rollouts.
 
-Recorded through ``tsdpipe.sim`` and written with ``robomimic_io.write_demos`` so they have
+Recorded through ``tsdcore.sim`` and written with ``robomimic_io.write_demos`` so they have
 exactly the layout of real demo files (no mocks of robosuite).
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from policy.config import PolicyConfig
-from tsdpipe import robomimic_io, sim
+from tsdcore import robomimic_io, sim
 
 
 def _stack(dicts: list[dict]) -> dict[str, np.ndarray]:

@@ -299,7 +299,7 @@ def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPol
     from pathlib import Path
 
     from policy import tensor_file
-    from tsdpipe import integrity
+    from tsdcore import integrity
 
     path = Path(path)
     if not path.is_file():

@@ -24,8 +24,8 @@ from policy.config import PolicyConfig
 from policy.data import SequenceDataset, obs_keys_for
 from policy import tensor_file
 from policy.model import DiffusionPolicy, count_parameters, resolve_device, save_policy
-from tsdpipe import integrity, robomimic_io
-from tsdpipe.cli_util import write_json
+from tsdcore import integrity, robomimic_io
+from tsdcore.cli_util import write_json
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"

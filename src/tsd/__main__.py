@@ -2,7 +2,7 @@
 
 Verbs
 -----
-detect       masks and curves of every demo -> saliency file (tsdpipe.saliency_file)
+detect       masks and curves of every demo -> saliency file (tsdcore.saliency_file)
 plot         the task's saliency figures (trajectories, entropy valleys, v²κ peaks), PNG and PDF
 convergence  ΔM and ΔH as demos are added one at a time -> JSON and a figure
 """
@@ -24,7 +24,7 @@ from tsd.config import TSDConfig
 
 def parse_overrides(items: Sequence[str]) -> dict:
     """``key=value`` strings (YAML values) to a dict; a malformed item is named."""
-    from tsdpipe.cli_util import parse_key_values
+    from tsdcore.cli_util import parse_key_values
 
     return {key: yaml.safe_load(value) for key, value in parse_key_values(items).items()}
 
@@ -47,7 +47,7 @@ def make_config(path: Path | None, overrides: dict) -> TSDConfig:
 
 def arm_prefixes(demo_file: Path) -> list[str]:
     """Observation prefixes of the arms in a file: robot0_, robot1_, ... (those with eef_pos)."""
-    from tsdpipe import robomimic_io
+    from tsdcore import robomimic_io
 
     names = robomimic_io.list_demos(demo_file)
     if not names:
@@ -64,9 +64,9 @@ def arm_prefixes(demo_file: Path) -> list[str]:
 def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]:
     """Detect every arm of a demo file: demo names, rate (Hz), {arm: Saliency}, {arm: positions}."""
     from tsd.detect import detect
-    from tsdpipe import robomimic_io
+    from tsdcore import robomimic_io
 
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     config = make_config(args.config, parse_overrides(args.set))
     validate_demo_file(args.input)
@@ -83,8 +83,8 @@ def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]
 
 
 def _cmd_detect(args: argparse.Namespace) -> None:
-    from tsdpipe.saliency_file import write_saliency
-    from tsdpipe import integrity
+    from tsdcore.saliency_file import write_saliency
+    from tsdcore import integrity
 
     start = time.perf_counter()
     names, hz, per_arm, _ = detect_file(args)
@@ -107,7 +107,8 @@ def _cmd_convergence(args: argparse.Namespace) -> None:
 
     from tsd import plots
     from tsd.convergence import convergence
-    from tsdpipe.cli_util import write_json
+    from tsdcore.figure_file import save
+    from tsdcore.cli_util import write_json
 
     names, _, per_arm, positions = detect_file(args)
     result = {"demos": len(names), "max_demos": args.max_demos, "arms": {}}
@@ -119,7 +120,7 @@ def _cmd_convergence(args: argparse.Namespace) -> None:
                                "delta_h": as_list(curves.delta_h)}
     write_json(args.out, result)
     title = args.title or Path(args.input).parent.name
-    plots.save(plots.plot_convergence(result["arms"], title=title), args.figure)
+    save(plots.plot_convergence(result["arms"], title=title), args.figure)
 
 
 FIGURES = ("trajectories", "entropy", "centripetal")
@@ -127,8 +128,9 @@ FIGURES = ("trajectories", "entropy", "centripetal")
 
 def _cmd_plot(args: argparse.Namespace) -> None:
     from tsd import plots
-    from tsdpipe.saliency_file import read_arm, read_masks
-    from tsdpipe import robomimic_io
+    from tsdcore.figure_file import save
+    from tsdcore.saliency_file import read_arm, read_masks
+    from tsdcore import robomimic_io
 
     names, _, _, attrs = read_masks(args.saliency)
     hz = float(attrs["hz"])
@@ -153,7 +155,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
         "centripetal": plots.plot_centripetal(centripetal, hz, title=title),
     }
     for name in FIGURES:
-        plots.save(figures[name], f"{args.prefix}{name}")
+        save(figures[name], f"{args.prefix}{name}")
 
 
 def _add_detector_options(p: argparse.ArgumentParser) -> None:
@@ -193,12 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from tsdpipe.cli_util import dispatch
+    from tsdcore.cli_util import dispatch
 
     return dispatch(build_parser(), argv)
 
 
 if __name__ == "__main__":
-    from tsdpipe.cli_util import run_cli
+    from tsdcore.cli_util import run_cli
 
     sys.exit(run_cli(main))

@@ -4,7 +4,7 @@
 * :func:`plot_entropy` -- raw and weighted entropy on the reference timeline, threshold, valleys.
 * :func:`plot_centripetal` -- centripetal acceleration of a few demos with peaks and agile intervals.
 
-Inputs are plain arrays (as :func:`tsdpipe.saliency_file.read_arm` returns them); every function
+Inputs are plain arrays (as :func:`tsdcore.saliency_file.read_arm` returns them); every function
 returns the matplotlib Figure and saves nothing.
 """
 
@@ -148,17 +148,3 @@ def plot_convergence(arms: dict[str, dict], *, title: str):
     fig.suptitle(f"{title}: convergence of TSD as demos are added")
     fig.tight_layout()
     return fig
-
-
-def save(fig, stem: str) -> list[str]:
-    """Save a figure as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``; return the paths.
-
-    The PDF has no creation time: a figure's bytes depend only on what it shows, so two runs
-    that computed the same thing list the same sha256 in the manifest.
-    """
-    paths = [f"{stem}.png", f"{stem}.pdf"]
-    for path in paths:
-        metadata = {"CreationDate": None} if path.endswith(".pdf") else None
-        fig.savefig(path, dpi=150, bbox_inches="tight", metadata=metadata)
-    plt.close(fig)
-    return paths

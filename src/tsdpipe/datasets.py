@@ -48,7 +48,7 @@ from typing import Sequence
 import numpy as np
 from scipy import ndimage
 
-from tsdpipe import integrity, robomimic_io
+from tsdcore import integrity, robomimic_io
 
 
 @dataclass(frozen=True)
@@ -431,7 +431,7 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
     if saliency_file is None:
         return names, lengths_all, [np.zeros(n, dtype=bool) for n in lengths_all], \
             [np.zeros(n, dtype=bool) for n in lengths_all], source_sha, ""
-    from tsdpipe.saliency_file import read_masks
+    from tsdcore.saliency_file import read_masks
 
     mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
     if attrs.get("source_sha256") != source_sha:
@@ -490,9 +490,9 @@ def params_from_args(args) -> BuildParams:
 
 
 def _cmd_build(args) -> None:
-    from tsdpipe.cli_util import write_json
+    from tsdcore.cli_util import write_json
 
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     params = params_from_args(args)
     validate_demo_file(args.demos, task=args.task)
@@ -508,7 +508,7 @@ TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "dropped_segm
 def _cmd_table(args) -> None:
     import pandas as pd
 
-    from tsdpipe.cli_util import read_json
+    from tsdcore.cli_util import read_json
 
     rows = []
     for path in args.rows:
@@ -549,12 +549,12 @@ def main(argv=None) -> int:
     p.add_argument("--csv", required=True)
     p.add_argument("--md", required=True)
     p.set_defaults(run=_cmd_table)
-    from tsdpipe.cli_util import dispatch
+    from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)
 
 
 if __name__ == "__main__":
-    from tsdpipe.cli_util import run_cli
+    from tsdcore.cli_util import run_cli
 
     raise SystemExit(run_cli(main))

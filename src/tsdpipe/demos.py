@@ -18,13 +18,13 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from tsdpipe import robomimic_io, sim
-from tsdpipe.cli_util import dispatch, run_cli, write_json
+from tsdcore import robomimic_io, sim
+from tsdcore.cli_util import dispatch, run_cli, write_json
 
 
 def _cmd_scripted(args: argparse.Namespace) -> None:
     from tsdpipe.scripted import generate_demos
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
     demos, stats = generate_demos(args.task, args.n_demos, args.seed, progress=True)
@@ -41,7 +41,7 @@ def _cmd_scripted(args: argparse.Namespace) -> None:
 
 def _cmd_robomimic(args: argparse.Namespace) -> None:
     from tsdpipe.sources.robomimic import fetch_robomimic, import_robomimic
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
     raw = fetch_robomimic(args.task, version=args.version, data_dir=args.data_dir, base_url=args.base_url)
@@ -54,7 +54,7 @@ def _cmd_robomimic(args: argparse.Namespace) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> None:
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     summary = validate_demo_file(args.file, task=args.task)
     print(" ".join(f"{k}={v}" for k, v in summary.items()))
@@ -62,7 +62,7 @@ def _cmd_validate(args: argparse.Namespace) -> None:
 
 def _cmd_replay(args: argparse.Namespace) -> None:
     from tsdpipe.scripted import replay_check
-    from tsdpipe.validate import validate_demo_file
+    from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
     validate_demo_file(args.file)

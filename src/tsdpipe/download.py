@@ -46,6 +46,8 @@ from typing import Iterator
 
 from tqdm import tqdm
 
+from tsdcore.integrity import sha256_of
+
 log = logging.getLogger(__name__)
 
 CHUNK_BYTES = 1 << 20
@@ -167,15 +169,6 @@ def write_lock_entry(lock_path: str | Path, key: str, entry: LockEntry) -> None:
 # --------------------------------------------------------------------------------------
 # Hashing and verification
 # --------------------------------------------------------------------------------------
-
-
-def sha256_of(path: str | Path) -> str:
-    """Hex sha256 of a file's content, read in 1 MiB chunks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(CHUNK_BYTES), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def verify_file(path: str | Path, entry: LockEntry, *, lock_path: str | Path | None = None) -> None:

@@ -49,8 +49,9 @@ from typing import Sequence
 
 import numpy as np
 
-from tsdpipe import datasets, robomimic_io
-from tsdpipe.validate import validate_demo_file
+from tsdcore import robomimic_io
+from tsdpipe import datasets
+from tsdcore.validate import validate_demo_file
 
 SALIENT = "A3_expand_salient"
 FULL = "A3_expand_full"
@@ -187,7 +188,8 @@ def record_plan(demo_file: str | Path, task: str, plan: Sequence[Interval], seed
     """
     from tqdm import tqdm
 
-    from tsdpipe import scripted, sim
+    from tsdcore import sim
+    from tsdpipe import scripted
 
     env_args = robomimic_io.read_env_args(demo_file)
     names = robomimic_io.list_demos(demo_file)
@@ -332,7 +334,7 @@ def _expansion_from_args(args) -> ExpansionParams:
 
 
 def _cmd_build(args) -> None:
-    from tsdpipe.cli_util import write_json
+    from tsdcore.cli_util import write_json
 
     validate_demo_file(args.demos, task=args.task)
     report = build(args.demos, args.saliency, args.task, args.out_salient, args.out_full,
@@ -378,12 +380,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             p.add_argument("--row-full", type=Path, required=True)
             p.add_argument("--report", type=Path, required=True, help="JSON: plan, failures, simulation cost")
             p.add_argument("--no-progress", action="store_true")
-    from tsdpipe.cli_util import dispatch
+    from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)
 
 
 if __name__ == "__main__":
-    from tsdpipe.cli_util import run_cli
+    from tsdcore.cli_util import run_cli
 
     raise SystemExit(run_cli(main))

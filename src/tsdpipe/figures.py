@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from tsd.plots import save  # noqa: E402,F401  (one way to write a figure: PNG + PDF)
+from tsdcore.figure_file import save  # noqa: E402,F401  (one way to write a figure: PNG + PDF)
 
 # One colour per dataset family: full (3), TSD-condensed (2), random (1), ablations, expansion.
 DATASET_STYLE = {

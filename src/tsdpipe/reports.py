@@ -29,7 +29,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from tsdpipe.cli_util import read_json
+from tsdcore.cli_util import read_json
 from tsdpipe.comparisons import comparison_table, sentence
 from tsdpipe.datasets import DATASETS, sort_by_dataset
 
@@ -178,7 +178,7 @@ def manifest_entry(path: str | Path) -> dict:
     """``{"sha256", "bytes"}`` of one artifact, plus ``sha256_without_timings`` for a JSON file
     with timing fields: the sha256 of its content without them (sorted keys, compact), equal
     between two runs that computed the same thing."""
-    from tsdpipe.download import sha256_of
+    from tsdcore.integrity import sha256_of
 
     entry = {"sha256": sha256_of(path), "bytes": Path(path).stat().st_size}
     if str(path).endswith(".json"):
@@ -190,7 +190,7 @@ def manifest_entry(path: str | Path) -> dict:
 
 
 def _cmd_manifest(args: argparse.Namespace) -> None:
-    from tsdpipe.cli_util import write_json
+    from tsdcore.cli_util import write_json
 
     artifacts = {str(p): manifest_entry(p) for p in sorted(args.files)}
     config = json.loads(args.config_json) if args.config_json else None
@@ -242,12 +242,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--repo", default=".", help="repository whose commit made the artifacts")
     p.add_argument("--out", required=True)
     p.set_defaults(run=_cmd_manifest)
-    from tsdpipe.cli_util import dispatch
+    from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)
 
 
 if __name__ == "__main__":
-    from tsdpipe.cli_util import run_cli
+    from tsdcore.cli_util import run_cli
 
     raise SystemExit(run_cli(main))

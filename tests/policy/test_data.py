@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from policy.data import SequenceDataset
-from tsdpipe import robomimic_io
+from tsdcore import robomimic_io
 
 KEYS = ["object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
 

@@ -14,7 +14,7 @@ from policy import tensor_file
 from policy.fixtures import tiny_config
 from policy.model import POLICY_FORMAT, load_policy
 from policy.train import CHECKPOINT_FORMAT, read_checkpoint, train
-from tsdpipe import integrity
+from tsdcore import integrity
 
 
 class _CreatesMarker:

@@ -7,10 +7,11 @@ import pytest
 
 import tsd
 from tsd.__main__ import main as tsd_main
-from tsdpipe.saliency_file import read_arm, read_masks
+from tsdcore.saliency_file import read_arm, read_masks
 from tsd.synthetic import make_demos
-from tsdpipe import datasets, download, robomimic_io
-from tsdpipe.cli_util import run_cli
+from tsdcore import robomimic_io
+from tsdpipe import datasets, download
+from tsdcore.cli_util import run_cli
 
 
 def write_planted_file(path, arms: int = 1, n_demos: int = 12, seed: int = 0):

@@ -1,12 +1,12 @@
 """Scripted demonstrator whose motion looks like human teleoperation to the saliency detector.
 
 ``generate_demos(task, n_demos, seed)`` records successful demos in the Robomimic layout
-(:class:`tsdpipe.robomimic_io.Demo`); ``replay_check(demos, env_args)`` replays recorded actions
+(:class:`tsdcore.robomimic_io.Demo`); ``replay_check(demos, env_args)`` replays recorded actions
 from recorded initial states on a fresh environment.
 
 How a demo is recorded
 ----------------------
-One environment per call, made by :func:`tsdpipe.sim.make_env` with a seed derived from
+One environment per call, made by :func:`tsdcore.sim.make_env` with a seed derived from
 ``(task, seed)``.  For each attempt: ``env.reset()``; the scene XML and flattened state are
 taken; the expert then starts from ``sim.restore(env, xml, s0)``, exactly the path a replay
 takes, so replays are bit-exact.  Each sample stores the state and observation before the
@@ -53,8 +53,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tsdpipe import sim
-from tsdpipe.robomimic_io import Demo
+from tsdcore import sim
+from tsdcore.robomimic_io import Demo
 
 __all__ = ["generate_demos", "replay_check", "EXPERTS", "NOT_IMPLEMENTED", "record_demo",
            "record_interval", "continuation_seed", "ReplayMismatch"]

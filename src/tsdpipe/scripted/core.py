@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from tsdpipe import sim
+from tsdcore import sim
 
 # Orientation of the grip site when the gripper points straight down at yaw 0: site x axis
 # (the finger closing axis) along world +y, site y along world +x, site z (approach) down.

@@ -2,7 +2,7 @@
 
 ``scripted`` demos are generated offline by :mod:`tsdpipe.scripted`; the sources here fetch
 published datasets and import them into the pipeline's demo-file layout
-(:mod:`tsdpipe.robomimic_io`), validated by :mod:`tsdpipe.validate`.
+(:mod:`tsdcore.robomimic_io`), validated by :mod:`tsdcore.validate`.
 
 * :mod:`tsdpipe.sources.robomimic` -- Robomimic PH (proficient-human) low-dim datasets.
 """

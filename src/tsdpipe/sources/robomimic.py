@@ -11,7 +11,7 @@ Versions
     ``http://downloads.cs.stanford.edu/downloads/rt_benchmark/{task}/ph/low_dim_v141.hdf5``.
     Its ``env_args`` hold robosuite 1.4 part-controller configs (``{"type": "OSC_POSE", ...}``);
     :func:`import_robomimic` converts them to robosuite 1.5 composite configs with
-    :func:`tsdpipe.sim.convert_legacy_controller`, so the demos replay in robosuite 1.5.
+    :func:`tsdcore.sim.convert_legacy_controller`, so the demos replay in robosuite 1.5.
 
     **Observations are not converted.** robosuite 1.5 changed how object observations are
     computed (object poses relative to the end effector, quaternion conventions, ...), so the
@@ -22,7 +22,7 @@ Versions
     in the imported file's ``data`` attributes so later stages can warn as well.
 
 Tasks: ``lift, can, square, tool_hang, transport`` (Robomimic's folder names, which are also the
-pipeline's task ids, see :data:`tsdpipe.sim.TASKS`).
+pipeline's task ids, see :data:`tsdcore.sim.TASKS`).
 
 Files land in ``{data_dir}/{version}/{task}/ph/<file>``; their sizes and sha256 are recorded in
 ``{data_dir}/downloads.lock.json`` on first download and checked on every later use
@@ -41,8 +41,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from tsdpipe import download, integrity, robomimic_io, sim
-from tsdpipe.validate import validate_demo_file
+from tsdcore import integrity, robomimic_io, sim
+from tsdpipe import download
+from tsdcore.validate import validate_demo_file
 
 
 LOCK_FILE_NAME = "downloads.lock.json"
@@ -190,7 +191,7 @@ def _provenance(src: Path, lock_path: Path | None) -> tuple[str, str]:
         if entry is not None:
             download.verify_file(src, entry, lock_path=lock_path)
             return entry.url, entry.sha256
-    sha256 = download.sha256_of(src)
+    sha256 = integrity.sha256_of(src)
     found = download.find_lock_entry(lock_path, sha256) if lock_path is not None else None
     return (found[1].url if found else f"file://{src.resolve()}"), sha256
 
@@ -259,7 +260,7 @@ def import_robomimic(
 
     Raises
     ------
-    tsdpipe.validate.DemoFileError : ``src`` breaks the demo layout.
+    tsdcore.validate.DemoFileError : ``src`` breaks the demo layout.
     tsdpipe.download.IntegrityError : ``src`` no longer matches its lock entry.
     """
     src, dest = Path(src), Path(dest)

@@ -28,7 +28,7 @@ from typing import Sequence
 import h5py
 import numpy as np
 
-from tsdpipe import integrity
+from tsdcore import integrity
 
 FORMAT = "tsd-saliency/1"
 REFERENCE_CURVES = ("entropy_raw", "entropy_weighted", "rest_weight", "velocity_variance",

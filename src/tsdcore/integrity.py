@@ -5,7 +5,7 @@ a cache entry damaged on disk (a flipped byte, a truncated copy) would be restor
 silently. Every binary artifact the pipeline writes (demo and dataset HDF5 files, saliency
 files, policies) therefore gets a sidecar ``<file>.sha256`` in ``sha256sum`` format, written by
 the same code right after the file, cached with it as a declared output. Every stage checks
-the sidecar of each input before reading it (:func:`verify`). ``python -m tsdpipe.integrity
+the sidecar of each input before reading it (:func:`verify`). ``python -m tsdcore.integrity
 check RESULTS [--repair]`` checks a whole results tree; ``--repair`` deletes each corrupted
 artifact, its sidecar and the cache entries they link to, so the next run rebuilds exactly
 those (and what depends on them).
@@ -27,13 +27,23 @@ from typing import Iterator, Sequence
 
 import h5py
 
-from tsdpipe.cli_util import run_cli
-from tsdpipe.download import sha256_of
+from tsdcore.cli_util import run_cli
 
 SUFFIX = ".sha256"
 
 # Checked files of this process: (path, size, mtime_ns) -> digest; a stage opens a file many times.
 _verified: dict[tuple[str, int, int], str] = {}
+
+CHUNK_BYTES = 1 << 20
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex sha256 of a file's content, read in 1 MiB chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(CHUNK_BYTES), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 class IntegrityError(OSError):
@@ -109,7 +119,7 @@ def verify(path: str | Path) -> str | None:
         raise IntegrityError(
             f"{path}: content sha256 {actual[:12]}... does not match {expected[:12]}... recorded in "
             f"{sidecar(path).name} when it was written: the file (or the cache entry it links to) is "
-            f"corrupted. Run `python -m tsdpipe.integrity check <results_dir> --repair`, then rerun "
+            f"corrupted. Run `python -m tsdcore.integrity check <results_dir> --repair`, then rerun "
             f"the pipeline to rebuild it.")
     _verified[key] = actual
     return actual
@@ -221,7 +231,7 @@ def _check(args) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tsdpipe.integrity", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m tsdcore.integrity", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="verb", required=True)
     c = sub.add_parser("check", help="verify every artifact under a results folder against its sidecar")
     c.add_argument("results", type=Path)

@@ -29,7 +29,7 @@ from typing import Iterator, Mapping, Sequence
 import h5py
 import numpy as np
 
-from tsdpipe import integrity
+from tsdcore import integrity
 
 DEMO_NAME = re.compile(r"^demo_(\d+)$")
 
@@ -68,7 +68,7 @@ def open_file(path: str | Path, mode: str = "r") -> h5py.File:
     """Open an HDF5 file; a missing, non-HDF5 or corrupted file is an error naming the path.
 
     Read mode checks the file against its ``.sha256`` sidecar first and refuses one that links
-    to other files (:mod:`tsdpipe.integrity`).
+    to other files (:mod:`tsdcore.integrity`).
     """
     path = Path(path)
     if mode == "r" and not path.is_file():

@@ -23,7 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from tsdpipe import integrity, robomimic_io, sim
+from tsdcore import integrity, robomimic_io, sim
 
 REQUIRED_DATASETS = ("actions", "rewards", "dones", "states")
 REQUIRED_GROUPS = ("obs", "next_obs")

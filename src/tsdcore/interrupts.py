@@ -15,7 +15,7 @@ processes) run on as orphans. Two pieces close that gap:
 - :func:`die_with_parent`, run at the start of a worker process, makes the kernel end the
   worker when the process that started it ends, however it ends (even by SIGKILL).
 
-The stage CLIs turn SIGTERM and SIGINT into an exception (:func:`tsdpipe.cli_util.run_cli`),
+The stage CLIs turn SIGTERM and SIGINT into an exception (:func:`tsdcore.cli_util.run_cli`),
 so a stopped job removes its temporary files; every output is written to a temporary name and
 renamed when complete, so none is left half-written.
 """

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import torch
 
-from policy.config import load_config, parse_set
+from policy.config import load_config
+from tsdcore.settings import parse_assignments as parse_set
 from policy.fixtures import write_random_demo_file
 from policy.train import train
 

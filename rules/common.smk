@@ -1,6 +1,7 @@
 # Shared by every stage: configuration validation, paths, and the code digest that goes into
 # the cache key of every cached rule.
 
+import dataclasses
 import json
 import os
 import shlex
@@ -16,7 +17,7 @@ min_version("9.0")
 from tsdcore import interrupts
 from tsdpipe import codedigest, runlock
 from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
-from tsdpipe.datasets import DATASETS, SLICED_DATASETS
+from tsdpipe.registry import EXPANSION_DATASETS, FULL_DATASETS, SLICED_DATASETS, BuildParams, ExpansionParams
 
 REPO = Path(workflow.basedir)
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
@@ -111,9 +112,6 @@ def log_path(*parts):
 TSD_FIGURES = ("trajectories", "entropy", "centripetal")
 RESULT_FIGURES = ("success_vs_frames", "ablations", "expansion", "comparisons")
 DATASET_NAMES = config["datasets"]["names"]
-FULL_DATASETS = ("A3", "B3")
-# Built together by rule expansion_datasets (simulator re-recordings); the rest by rule dataset.
-EXPANSION_DATASETS = tuple(n for n in DATASETS if n not in SLICED_DATASETS)
 
 
 def tsd_options():
@@ -131,21 +129,19 @@ def set_options(values):
     ]
 
 
+def settings_options(section, settings_class):
+    """`--set` options for the fields of a settings class (tsdpipe/registry.py) from a config section."""
+    return " ".join(set_options({f.name: section[f.name] for f in dataclasses.fields(settings_class)}))
+
+
 def dataset_options():
-    """Command-line options of `python -m tsdpipe.datasets build` from the datasets section."""
-    section = config["datasets"]
-    keys = ("a_fraction", "budget_fraction", "margin", "chunk_frames", "min_segment_frames",
-            "valid_fraction", "seed", "transitional")
-    return " ".join(
-        f"--{key.replace('_', '-')} {'null' if section[key] is None else section[key]}" for key in keys
-    )
+    """Options of `python -m tsdpipe.datasets build`: the datasets section's build settings."""
+    return settings_options(config["datasets"], BuildParams)
 
 
 def expansion_options():
-    """`--held-out-share` and `--max-new-frames` of `python -m tsdpipe.expansion build`."""
-    section = config["datasets"]["expansion"]
-    cap = section["max_new_frames"]
-    return f"--held-out-share {section['held_out_share']} --max-new-frames {'null' if cap is None else cap}"
+    """The expansion budget options of `python -m tsdpipe.expansion build`."""
+    return settings_options(config["datasets"]["expansion"], ExpansionParams)
 
 
 def dataset_inputs(wildcards):

@@ -50,9 +50,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _tags(items: Sequence[str]) -> dict:
-    from tsdcore.cli_util import parse_key_values
+    from tsdcore.settings import parse_assignments
 
-    return parse_key_values(items, "--tag")
+    return parse_assignments(items, "--tag")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -61,10 +61,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     validate_demo_file(args.data)
     if args.command == "train":
-        from policy.config import load_config, parse_set
+        from policy.config import load_config
+        from tsdcore.settings import parse_assignments
         from policy.train import train
 
-        cfg = load_config(args.config, parse_set(args.set))
+        cfg = load_config(args.config, parse_assignments(args.set))
         resume = args.resume
         if args.auto_resume and not resume:
             from policy.train import resumable

@@ -10,10 +10,9 @@ names it.
 from __future__ import annotations
 
 import dataclasses
-import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 DEFAULT_OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
@@ -165,20 +164,9 @@ class PolicyConfig:
                 base = cls()
             else:
                 raise ValueError(f"unknown config preset {preset!r} (known: 'cpu', 'paper')")
-        known = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ValueError(f"unknown policy config key(s): {', '.join(unknown)} "
-                             f"(known: {', '.join(sorted(known))})")
-        current = dataclasses.asdict(base) if base is not None else {}
-        current.update(values)
-        kwargs = {}
-        defaults = cls()
-        for name, f in known.items():
-            if name not in current:
-                continue
-            kwargs[name] = _coerce(name, current[name], getattr(defaults, name))
-        cfg = cls(**kwargs)
+        from tsdcore.settings import from_mapping
+
+        cfg = from_mapping(cls, values, what="policy config", base=base if base is not None else cls())
         cfg.validate()
         return cfg
 
@@ -237,48 +225,6 @@ class PolicyConfig:
             return 0.0
         value = 1.0 - (1.0 + step / self.ema_inv_gamma) ** -self.ema_power
         return float(min(max(value, self.ema_min_decay), self.ema_max_decay))
-
-
-def _coerce(name: str, value: Any, default: Any) -> Any:
-    """Convert ``value`` (from YAML or a ``--set`` string) to the kind of ``default``."""
-    try:
-        if isinstance(default, bool):
-            if isinstance(value, str):
-                low = value.strip().lower()
-                if low in ("1", "true", "yes", "on"):
-                    return True
-                if low in ("0", "false", "no", "off"):
-                    return False
-                raise ValueError(value)
-            return bool(value)
-        if isinstance(default, tuple):
-            if isinstance(value, str):
-                text = value.strip()
-                parsed = json.loads(text) if text.startswith("[") else [s.strip() for s in text.split(",") if s.strip()]
-                value = parsed
-            if not isinstance(value, (list, tuple)):
-                raise ValueError(value)
-            kind = type(default[0]) if default else str
-            return tuple(kind(v) for v in value)
-        if isinstance(default, int):
-            if isinstance(value, float) and not value.is_integer():
-                raise ValueError(value)
-            return int(float(value)) if isinstance(value, str) and "e" in value.lower() else int(value)
-        if isinstance(default, float):
-            return float(value)
-        if isinstance(default, str):
-            return str(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"policy config key {name!r}: bad value {value!r} "
-                         f"(expected {type(default).__name__})") from None
-    return value
-
-
-def parse_set(items: Sequence[str]) -> dict[str, str]:
-    """``["lr=3e-4", "down_dims=64,128,256"]`` -> dict; ValueError for an item without '='."""
-    from tsdcore.cli_util import parse_key_values
-
-    return parse_key_values(items)
 
 
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PolicyConfig:

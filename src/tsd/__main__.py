@@ -10,7 +10,6 @@ convergence  ΔM and ΔH as demos are added one at a time -> JSON and a figure
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -22,15 +21,10 @@ import yaml
 from tsd.config import TSDConfig
 
 
-def parse_overrides(items: Sequence[str]) -> dict:
-    """``key=value`` strings (YAML values) to a dict; a malformed item is named."""
-    from tsdcore.cli_util import parse_key_values
-
-    return {key: yaml.safe_load(value) for key, value in parse_key_values(items).items()}
-
-
 def make_config(path: Path | None, overrides: dict) -> TSDConfig:
-    """TSDConfig from an optional YAML mapping plus overrides; unknown keys are named."""
+    """TSDConfig from an optional YAML mapping plus ``--set`` overrides; unknown keys are named."""
+    from tsdcore.settings import from_mapping
+
     values = {}
     if path is not None:
         loaded = yaml.safe_load(Path(path).read_text()) or {}
@@ -38,11 +32,7 @@ def make_config(path: Path | None, overrides: dict) -> TSDConfig:
             raise ValueError(f"{path}: expected a mapping of TSDConfig fields")
         values.update(loaded)
     values.update(overrides)
-    known = {f.name for f in dataclasses.fields(TSDConfig)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"unknown TSD parameter(s) {unknown}; known: {sorted(known)}")
-    return TSDConfig(**values)
+    return from_mapping(TSDConfig, values, what="TSD")
 
 
 def arm_prefixes(demo_file: Path) -> list[str]:
@@ -65,10 +55,10 @@ def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]
     """Detect every arm of a demo file: demo names, rate (Hz), {arm: Saliency}, {arm: positions}."""
     from tsd.detect import detect
     from tsdcore import robomimic_io
-
+    from tsdcore.settings import parse_assignments
     from tsdcore.validate import validate_demo_file
 
-    config = make_config(args.config, parse_overrides(args.set))
+    config = make_config(args.config, parse_assignments(args.set))
     validate_demo_file(args.input)
     names = robomimic_io.list_demos(args.input)
     env_args = robomimic_io.read_env_args(args.input)

@@ -10,8 +10,6 @@ returns the matplotlib Figure and saves nothing.
 
 from __future__ import annotations
 
-from typing import Sequence
-
 import matplotlib
 
 matplotlib.use("Agg")

@@ -240,7 +240,6 @@ def detect_valleys(curve: np.ndarray, *, min_prominence_nats: float, relative_pr
     from scipy.signal import find_peaks, peak_widths
 
     curve = np.asarray(curve, float)
-    n = len(curve)
     finite = np.isfinite(curve)
     eligible = finite if eligible is None else np.asarray(eligible, bool) & finite
     empty = (np.zeros((0, 2), int), np.zeros(0, int), float("nan"))

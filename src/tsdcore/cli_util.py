@@ -73,17 +73,6 @@ def _written_file(err: OSError) -> str:
     return match.group(1) if match else "a file"
 
 
-def parse_key_values(items: Sequence[str], option: str = "--set") -> dict[str, str]:
-    """``["lr=3e-4", "seed=1"]`` -> ``{"lr": "3e-4", "seed": "1"}``; a malformed item is named."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"{option} expects key=value, got {item!r}")
-        out[key.strip()] = value.strip()
-    return out
-
-
 def dispatch(parser, argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` with a parser whose verbs set ``run``, and run the chosen verb."""
     args = parser.parse_args(argv)

@@ -39,12 +39,11 @@ def _describe(error: jsonschema.ValidationError) -> str:
 
 def _parse_scalar(text: str, types: list[str]):
     """The value a command-line string stands for, if the schema wants a non-string type."""
+    from tsdcore.settings import parse_value
+
     if "string" in types:
         return text
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+    value = parse_value(text)
     wanted = {"integer": int, "number": (int, float), "boolean": bool, "null": type(None)}
     ok = any(isinstance(value, wanted[t]) and not (t != "boolean" and isinstance(value, bool))
              for t in types if t in wanted)
@@ -75,7 +74,7 @@ def coerce_strings(config, schema: dict):
 
 def cross_field_errors(config: dict) -> list[str]:
     """Problems between sections that a schema cannot express (config with defaults filled)."""
-    from tsdpipe.datasets import DATASETS
+    from tsdpipe.registry import DATASETS
 
     expansion = [n for n in config["datasets"]["names"] if DATASETS[n].kind == "expansion"]
     if expansion and config["demos"]["source"] != "scripted":

@@ -1,22 +1,7 @@
 """The paper's datasets (section 4) from a task's demonstrations and TSD masks.
 
-Names
------
-``A`` / ``B``
-    the base subset (``a_fraction`` of the demos, drawn from a seed) / the full set.
-``3`` (full)
-    whole trajectories.
-``2`` (TSD-condensed)
-    every precise and agile frame (each salient interval widened by ``margin`` frames), plus
-    just enough transitional frames to reach the frame budget.
-``1`` (random)
-    the same trajectories and exactly as many frames as ``2``, in random contiguous chunks.
-``B2_no_agile`` / ``B2_no_precise``
-    ablations: ``B2`` built from the precise (agile) mask alone, same budget.
-``A3_expand_salient`` / ``A3_expand_full``
-    dataset expansion: ``A3`` plus new recordings of salient intervals of the held-out demos
-    (B minus A) / plus as many frames of whole held-out demos. Built together by
-    :mod:`tsdpipe.expansion` (they need the simulator), not by :func:`build`.
+Dataset names and what each keeps: :mod:`tsdpipe.registry`; settings: :data:`BuildParams`
+(config section ``datasets``, from the schema).
 
 How transitional frames are chosen for ``2`` (``transitional``): by default as random contiguous
 chunks of ``chunk_frames`` frames of the non-salient frames, drawn like the random baseline's
@@ -41,7 +26,7 @@ monitoring subset: the paper trains on the whole set and its frame counts includ
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import fields
 from pathlib import Path
 from typing import Sequence
 
@@ -49,92 +34,14 @@ import numpy as np
 from scipy import ndimage
 
 from tsdcore import integrity, robomimic_io
-
-
-@dataclass(frozen=True)
-class DatasetSpec:
-    """What one dataset keeps.
-
-    Attributes
-    ----------
-    name : dataset name in tables (``A1`` ... ``B3``, ablations).
-    subset : ``"A"`` (base subset) or ``"B"`` (all demos).
-    kind : ``"full"``, ``"tsd"`` (condensed), ``"random"`` (matched to the ``tsd`` dataset
-        of the same subset and saliency classes) or ``"expansion"`` (built by
-        :mod:`tsdpipe.expansion`).
-    use_precise, use_agile : which saliency classes count as salient.
-    """
-
-    name: str
-    subset: str
-    kind: str
-    use_precise: bool = True
-    use_agile: bool = True
-
-    @property
-    def matched_tsd(self) -> str:
-        """Name of the condensed dataset whose frame count a random baseline matches."""
-        return f"{self.subset}2"
-
-
-DATASETS: dict[str, DatasetSpec] = {
-    spec.name: spec
-    for spec in (
-        DatasetSpec("A1", "A", "random"),
-        DatasetSpec("A2", "A", "tsd"),
-        DatasetSpec("A3", "A", "full"),
-        DatasetSpec("B1", "B", "random"),
-        DatasetSpec("B2", "B", "tsd"),
-        DatasetSpec("B3", "B", "full"),
-        DatasetSpec("B2_no_agile", "B", "tsd", use_agile=False),
-        DatasetSpec("B2_no_precise", "B", "tsd", use_precise=False),
-        DatasetSpec("A3_expand_salient", "A", "expansion"),
-        DatasetSpec("A3_expand_full", "A", "expansion"),
-    )
-}
-# Datasets ``build`` makes from demos and masks alone (the expansion ones need the simulator).
-SLICED_DATASETS = tuple(name for name, spec in DATASETS.items() if spec.kind != "expansion")
+from tsdpipe.registry import (DATASETS, SLICED_DATASETS, TRANSITIONAL_RULES, BuildParams, DatasetSpec,  # noqa: F401
+                              dataset_spec, settings_from_args)
 
 
 def sort_by_dataset(table, columns: list[str]):
     """Sort a DataFrame by ``columns``; the ``dataset`` column in the paper's order (A1 ... ablations)."""
     order = {name: i for i, name in enumerate(DATASETS)}
     return table.sort_values(columns, key=lambda c: c.map(order) if c.name == "dataset" else c)
-
-
-def dataset_spec(name: str) -> DatasetSpec:
-    try:
-        return DATASETS[name]
-    except KeyError:
-        raise ValueError(f"unknown dataset {name!r}; known: {sorted(DATASETS)}") from None
-
-
-@dataclass(frozen=True)
-class BuildParams:
-    """Parameters of every dataset of a task (config section ``datasets``).
-
-    Attributes
-    ----------
-    a_fraction : share of the demos in the base subset A (0, 1].
-    budget_fraction : frame budget of condensed datasets as a share of the full frame count of
-        the same subset; ``None`` keeps salient frames only.
-    margin : frames added on each side of every salient interval before budgeting.
-    chunk_frames : length of the random baseline's contiguous chunks (frames).
-    min_segment_frames : kept segments shorter than this are dropped (and counted).
-    valid_fraction : share of source demos whose segments form ``mask/valid``.
-    seed : seed of the subset draw, tie-breaking and random chunks.
-    transitional : how the condensed datasets' transitional frames are chosen (see
-        :func:`condense` and :data:`TRANSITIONAL_RULES`).
-    """
-
-    a_fraction: float = 0.5
-    budget_fraction: float | None = 0.75
-    margin: int = 2
-    chunk_frames: int = 16
-    min_segment_frames: int = 4
-    valid_fraction: float = 0.1
-    seed: int = 0
-    transitional: str = "random_chunks"
 
 
 def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
@@ -161,7 +68,6 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2])]
 
 
-TRANSITIONAL_RULES = ("random_chunks", "salient_and_ends", "salient_and_start", "salient")
 
 
 def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
@@ -467,26 +373,12 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
     return {"dataset": name, **row}
 
 
-def add_params_arguments(parser) -> None:
-    """The ``--a-fraction ... --seed`` options of :class:`BuildParams` (shared with expansion)."""
-    defaults = BuildParams()
-    parser.add_argument("--a-fraction", type=float, default=defaults.a_fraction)
-    parser.add_argument("--budget-fraction", default=str(defaults.budget_fraction), help="share of frames, or null")
-    parser.add_argument("--margin", type=int, default=defaults.margin)
-    parser.add_argument("--chunk-frames", type=int, default=defaults.chunk_frames)
-    parser.add_argument("--min-segment-frames", type=int, default=defaults.min_segment_frames)
-    parser.add_argument("--valid-fraction", type=float, default=defaults.valid_fraction)
-    parser.add_argument("--seed", type=int, default=defaults.seed)
-    parser.add_argument("--transitional", choices=TRANSITIONAL_RULES, default=defaults.transitional)
-
-
-def params_from_args(args) -> BuildParams:
-    return BuildParams(
-        a_fraction=args.a_fraction,
-        budget_fraction=None if args.budget_fraction in ("null", "none") else float(args.budget_fraction),
-        margin=args.margin, chunk_frames=args.chunk_frames, min_segment_frames=args.min_segment_frames,
-        valid_fraction=args.valid_fraction, seed=args.seed, transitional=args.transitional,
-    )
+def add_settings_argument(parser, *classes) -> None:
+    """The ``--set key=value`` option for the fields of ``classes`` (default :data:`BuildParams`)."""
+    names = [f.name for cls in (classes or (BuildParams,)) for f in fields(cls)]
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"a setting ({', '.join(names)}); defaults and meanings: "
+                             "schemas/config.schema.yaml, section datasets")
 
 
 def _cmd_build(args) -> None:
@@ -494,7 +386,7 @@ def _cmd_build(args) -> None:
 
     from tsdcore.validate import validate_demo_file
 
-    params = params_from_args(args)
+    (params,) = settings_from_args(args.set, BuildParams)
     validate_demo_file(args.demos, task=args.task)
     row = build(args.demos, args.saliency, args.name, args.out, params)
     row["task"] = args.task
@@ -542,7 +434,7 @@ def main(argv=None) -> int:
     p.add_argument("--name", required=True, choices=list(SLICED_DATASETS))
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--row", type=Path, required=True, help="JSON frame-count row")
-    add_params_arguments(p)
+    add_settings_argument(p)
     p.set_defaults(run=_cmd_build)
     p = verbs.add_parser("table", help="frame-count table from build rows")
     p.add_argument("rows", nargs="+")

@@ -50,27 +50,13 @@ from typing import Sequence
 import numpy as np
 
 from tsdcore import robomimic_io
-from tsdpipe import datasets
 from tsdcore.validate import validate_demo_file
+from tsdpipe import datasets
+from tsdpipe.registry import BuildParams, ExpansionParams, settings_from_args
 
 SALIENT = "A3_expand_salient"
 FULL = "A3_expand_full"
 EXPANSION_NAMES = (SALIENT, FULL)
-
-
-@dataclass(frozen=True)
-class ExpansionParams:
-    """Budget of the expansion (config ``datasets.expansion``).
-
-    Attributes
-    ----------
-    held_out_share : share (0, 1] of the held-out demos, in a seeded order, whose salient
-        intervals are re-recorded.
-    max_new_frames : cap on the frames added to A3; ``None``: every interval of those demos.
-    """
-
-    held_out_share: float = 1.0
-    max_new_frames: int | None = None
 
 
 @dataclass(frozen=True)
@@ -249,7 +235,7 @@ def record_plan(demo_file: str | Path, task: str, plan: Sequence[Interval], seed
 
 
 def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salient: str | Path,
-          out_full: str | Path, params: datasets.BuildParams, expansion: ExpansionParams,
+          out_full: str | Path, params: BuildParams, expansion: ExpansionParams,
           *, progress: bool = False) -> dict:
     """Build both expansion datasets of a task; return the report (rows of both under ``rows``)."""
     start_time = time.perf_counter()
@@ -311,7 +297,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
     return report
 
 
-def plan_summary(demo_file: str | Path, saliency_file: str | Path, params: datasets.BuildParams,
+def plan_summary(demo_file: str | Path, saliency_file: str | Path, params: BuildParams,
                  expansion: ExpansionParams) -> dict:
     """What ``build`` would re-record, without the simulator: demos, intervals, frames."""
     names, lengths, precise, agile, _, _ = datasets.read_source(demo_file, saliency_file)
@@ -328,17 +314,12 @@ def plan_summary(demo_file: str | Path, saliency_file: str | Path, params: datas
 # CLI
 
 
-def _expansion_from_args(args) -> ExpansionParams:
-    cap = None if str(args.max_new_frames).lower() in ("null", "none") else int(args.max_new_frames)
-    return ExpansionParams(held_out_share=args.held_out_share, max_new_frames=cap)
-
-
 def _cmd_build(args) -> None:
     from tsdcore.cli_util import write_json
 
     validate_demo_file(args.demos, task=args.task)
     report = build(args.demos, args.saliency, args.task, args.out_salient, args.out_full,
-                   datasets.params_from_args(args), _expansion_from_args(args), progress=not args.no_progress)
+                   *settings_from_args(args.set, BuildParams, ExpansionParams), progress=not args.no_progress)
     write_json(args.row_salient, report["rows"][SALIENT])
     write_json(args.row_full, report["rows"][FULL])
     write_json(args.report, report)
@@ -354,23 +335,20 @@ def _cmd_plan(args) -> None:
     import json
 
     validate_demo_file(args.demos)
-    print(json.dumps(plan_summary(args.demos, args.saliency, datasets.params_from_args(args),
-                                  _expansion_from_args(args)), indent=2))
+    print(json.dumps(plan_summary(args.demos, args.saliency,
+                                  *settings_from_args(args.set, BuildParams, ExpansionParams)), indent=2))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tsdpipe.expansion", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
-    defaults = ExpansionParams()
     for verb, helptext, run in (("build", "build A3_expand_salient and A3_expand_full of a task", _cmd_build),
                                 ("plan", "print the intervals build would re-record (no simulation)", _cmd_plan)):
         p = verbs.add_parser(verb, help=helptext)
         p.add_argument("--demos", type=Path, required=True)
         p.add_argument("--saliency", type=Path, required=True)
-        datasets.add_params_arguments(p)
-        p.add_argument("--held-out-share", type=float, default=defaults.held_out_share)
-        p.add_argument("--max-new-frames", default=str(defaults.max_new_frames), help="frames, or null")
+        datasets.add_settings_argument(p, BuildParams, ExpansionParams)
         p.set_defaults(run=run)
         if verb == "build":
             p.add_argument("--task", required=True)

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from policy.config import PolicyConfig, load_config, parse_set
+from policy.config import PolicyConfig, load_config
+from tsdcore.settings import parse_assignments as parse_set
 from policy.model import ConditionalUnet1D, DiffusionPolicy, MinMaxNormalizer
 
 from policy.fixtures import tiny_config

@@ -112,7 +112,7 @@ def test_cli_train_sigkill_resume_and_bad_input(demo_file, tmp_path):
     # Interrupt: a run that stops hard at step 7 (SIGKILL from its own step callback).
     script = (
         "import os, signal, sys, torch\n"
-        "from policy.config import load_config, parse_set\n"
+        "from policy.config import load_config\nfrom tsdcore.settings import parse_assignments as parse_set\n"
         "from policy.train import train\n"
         "cfg = load_config(None, parse_set(sys.argv[3:]))\n"
         "def kill(step, loss):\n"

@@ -79,16 +79,9 @@ def kinematics(positions: np.ndarray, hz: float, window: int = 9, polyorder: int
 def _savgol_operator(window: int, polyorder: int, deriv: int) -> np.ndarray:
     """(window, window) matrix: row s maps a window of samples to the fitted polynomial's
     ``deriv``-th derivative (per sample^deriv) at window position s."""
-    u = np.arange(window, dtype=float)
-    vander = np.vander(u, polyorder + 1, increasing=True)
-    fit = np.linalg.pinv(vander)  # coefficients = fit @ samples
-    powers = np.arange(polyorder + 1)
-    falling = np.ones(polyorder + 1)
-    for k in range(deriv):
-        falling *= np.maximum(powers - k, 0)
-    exps = np.maximum(powers - deriv, 0)
-    deriv_rows = falling[None, :] * u[:, None] ** exps[None, :]
-    return deriv_rows @ fit
+    from scipy.signal import savgol_coeffs
+
+    return np.stack([savgol_coeffs(window, polyorder, deriv=deriv, pos=s, use="dot") for s in range(window)])
 
 
 def savgol_derivative(y: np.ndarray, window: int, polyorder: int, deriv: int, delta: float) -> np.ndarray:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import subprocess
 from pathlib import Path
 from typing import Sequence
@@ -73,18 +72,14 @@ def episode_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["task", "dataset", "seed", "eval_seed", "episode", "success"])
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion (bounds in [0, 1])."""
+def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion (bounds in [0, 1]; NaN for no trials)."""
+    from scipy.stats import binomtest
+
     if trials == 0:
         return (float("nan"), float("nan"))
-    p = successes / trials
-    denom = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denom
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    # exact at the ends (the closed form gives 1 - 1e-16 for all successes)
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == trials else min(1.0, centre + half)
-    return (low, high)
+    interval = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
+    return (float(interval.low), float(interval.high))
 
 
 def pooled_success(success: pd.DataFrame) -> pd.DataFrame:

@@ -168,3 +168,22 @@ def test_failed_write_raises_and_keeps_the_previous_file(tmp_path):
         signal.signal(signal.SIGXFSZ, handler)
     assert err.value.errno == errno.EFBIG and str(path) in str(err.value) and "bytes free" in str(err.value)
     assert path.read_bytes() == before and not path.with_name(path.name + ".tmp").exists()
+
+
+@pytest.mark.parametrize("schedule, diffusers_name", [("cosine", "cosine"), ("constant", "constant_with_warmup")])
+def test_lr_schedule_is_diffusers_after_warm_up_and_never_zero_before(schedule, diffusers_name):
+    """diffusers' get_scheduler gives the same multipliers after warm-up; during warm-up it lags ours by
+    one step (its first step has LR 0, a wasted update), so ours is kept."""
+    from diffusers.optimization import get_scheduler
+
+    from policy.config import PolicyConfig
+    from policy.train import lr_lambda
+
+    cfg = PolicyConfig(train_steps=200, lr_warmup_steps=20, lr_schedule=schedule)
+    optimizer = torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=1.0)
+    reference = get_scheduler(diffusers_name, optimizer, num_warmup_steps=20, num_training_steps=200).lr_lambdas[0]
+    ours = lr_lambda(cfg)
+    for step in range(20, 201):
+        assert ours(step) == pytest.approx(reference(step), abs=1e-12), step
+    for step in range(20):
+        assert ours(step) == pytest.approx(reference(step + 1)) and ours(step) > 0

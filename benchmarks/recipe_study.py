@@ -50,6 +50,9 @@ TASKS = ("lift", "can", "square")
 # snapshot stops the run (a killed segment restarts from the previous snapshot, so no measured
 # CPU is lost or counted twice).
 BASE_FIELDS = {"num_threads": 1, "checkpoint_every": 0, "seed": 0}
+# The recipes differ from the policy defaults of the study's time ("default": the 64/128/256 UNet
+# predicting noise); written out, so the study does not move when PolicyConfig's defaults do.
+STUDY_BASE = {"down_dims": [64, 128, 256], "prediction_type": "epsilon"}
 
 # name -> (PolicyConfig overrides, default train_steps). Steps are set so each run costs about
 # 10 CPU-minutes of training on this machine (64/128/256 at batch 64: ~0.14 s/step; 32/64/128:
@@ -77,7 +80,7 @@ def recipe_config(name: str, train_steps: int | None):
     if name not in RECIPES:
         raise KeyError(f"unknown recipe {name!r} (known: {', '.join(RECIPES)})")
     overrides, steps = RECIPES[name]
-    return PolicyConfig.from_dict({**BASE_FIELDS, **overrides, "train_steps": train_steps or steps})
+    return PolicyConfig.from_dict({**BASE_FIELDS, **STUDY_BASE, **overrides, "train_steps": train_steps or steps})
 
 
 def snapshot_steps(spec: str, train_steps: int) -> list[int]:

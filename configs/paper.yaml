@@ -13,9 +13,9 @@ datasets:
   # no expansion datasets: re-recording salient intervals needs the scripted expert
   names: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
 
-# The paper's policy (Chi et al. 2023 low-dim CNN). config.yaml is read first: its CPU recipe
-# (down_dims, prediction_type, train_steps, Can's train_steps) is overridden here explicitly.
+# The paper's policy (Chi et al. 2023 low-dim CNN). config.yaml is read first: its Can training
+# length is overridden here.
 policy:
-  params: {preset: paper, down_dims: [256, 512, 1024], prediction_type: epsilon, train_steps: 500000}
+  params: {preset: paper}
   tasks:
     can: {params: {train_steps: 500000}}

@@ -22,7 +22,6 @@ dependencies:
       - diffusers==0.42.1
       - docutils==0.22.4
       - dpath==2.2.0
-      - dtaidistance==2.5.1
       - etils==1.15.0
       - evdev==2.0.0
       - fastjsonschema==2.22.3

@@ -1,7 +1,8 @@
 """Every hyperparameter of the CNN Diffusion Policy, in one dataclass.
 
-``PolicyConfig()`` is the CPU default (a small UNet and a short, fast-learning schedule chosen
-by measurement on a 2-core machine, see ``CPU_MEASUREMENTS``); ``PolicyConfig.paper()`` is the
+``PolicyConfig()`` is the CPU default: the recipe that ``benchmarks/recipe_study.py`` found best per
+CPU-minute (a 32/64/128 UNet predicting the clean action sequence, batch 64, lr 1e-3 with a short
+warm-up; README, "Recipe study"); ``PolicyConfig.paper()`` is the
 configuration of Chi et al. (2023) for low-dimensional observations. ``from_dict`` / ``to_dict``
 make any field overridable from YAML or ``--set key=value``; an unknown field is an error that
 names it.
@@ -15,29 +16,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 DEFAULT_OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
-
-# Measurements behind the CPU defaults. Machine: 2 CPU cores shared with running simulations
-# (load 2-4), torch 2.13 CPU, 1 torch thread; data: 100 scripted Lift demos (8521 frames).
-# Equal wall time (100 s of training, constant LR after warm-up), loss of the EMA policy on
-# 4 x 512 fixed windows with fixed noise (lower is better):
-#   lr 1e-4, warm-up 500, batch 256 (reference settings): 199 steps, 0.505 s/step, loss 0.927
-#   lr 3e-4, warm-up 50,  batch 256:                      168 steps, 0.597 s/step, loss 0.210
-#   lr 1e-3, warm-up 50,  batch 256:                      170 steps, 0.591 s/step, loss 0.118
-#   lr 1e-3, warm-up 50,  batch 64:                       553 steps, 0.181 s/step, loss 0.068
-# -> lr 1e-3, 50 warm-up steps, batch 64; 3000 steps is ~7.5-9 CPU-minutes (0.148-0.18 s/step).
-# down_dims 64/128/256 as the reference measurement found 32/64/128 worse per minute.
-# Result with these defaults (non-fused AdamW at the time, same machine): 3000 steps in 524 s
-# (366 samples/s, final loss 0.036), 20/20 Lift successes (eval seed 0, episodes 0-19; the
-# reference settings reached 75% at 10 CPU-min, 100% at ~20). train_steps=1500 (fused AdamW):
-# 218 s of training, final loss 0.048, also 20/20 (episodes 43-304 steps). With fused AdamW
-# a step takes 0.148 s and time outside forward+backward is 9% (benchmarks/policy_throughput.py).
-CPU_MEASUREMENTS = {
-    "lr1e-4_warm500_bs256": {"steps_in_100s": 199, "s_per_step": 0.505, "ema_eval_loss": 0.927},
-    "lr3e-4_warm50_bs256": {"steps_in_100s": 168, "s_per_step": 0.597, "ema_eval_loss": 0.210},
-    "lr1e-3_warm50_bs256": {"steps_in_100s": 170, "s_per_step": 0.591, "ema_eval_loss": 0.118},
-    "lr1e-3_warm50_bs64": {"steps_in_100s": 553, "s_per_step": 0.181, "ema_eval_loss": 0.068},
-}
-
 
 @dataclass
 class PolicyConfig:
@@ -102,14 +80,14 @@ class PolicyConfig:
     n_obs_steps: int = 2
     n_action_steps: int = 8
 
-    down_dims: tuple[int, ...] = (64, 128, 256)
+    down_dims: tuple[int, ...] = (32, 64, 128)
     kernel_size: int = 5
     n_groups: int = 8
     diffusion_step_embed_dim: int = 128
 
     num_train_timesteps: int = 100
     beta_schedule: str = "squaredcos_cap_v2"
-    prediction_type: str = "epsilon"
+    prediction_type: str = "sample"
     clip_sample: bool = True
     num_inference_steps: int = 10
     ddim_eta: float = 0.0
@@ -126,7 +104,7 @@ class PolicyConfig:
     lr_warmup_steps: int = 50
     lr_schedule: str = "cosine"
     batch_size: int = 64
-    train_steps: int = 3000
+    train_steps: int = 1500
     grad_clip_norm: float = 0.0
 
     checkpoint_every: int = 500
@@ -139,7 +117,7 @@ class PolicyConfig:
     @classmethod
     def paper(cls, **overrides: Any) -> "PolicyConfig":
         """Chi et al. (2023) low-dim CNN settings: 256/512/1024 UNet, lr 1e-4, batch 256."""
-        base = dict(down_dims=(256, 512, 1024), diffusion_step_embed_dim=256, lr=1e-4,
+        base = dict(down_dims=(256, 512, 1024), prediction_type="epsilon", diffusion_step_embed_dim=256, lr=1e-4,
                     lr_warmup_steps=500, batch_size=256, train_steps=500_000,
                     checkpoint_every=10_000, log_every=500, num_inference_steps=100)
         base.update(overrides)

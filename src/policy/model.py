@@ -251,10 +251,6 @@ class DiffusionPolicy(nn.Module):
         return seq[:, start: start + self.cfg.n_action_steps]
 
 
-def build_policy(cfg: PolicyConfig, obs_dim: int, action_dim: int) -> DiffusionPolicy:
-    return DiffusionPolicy(cfg, obs_dim, action_dim)
-
-
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 

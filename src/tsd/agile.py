@@ -181,12 +181,6 @@ def rdp(points: np.ndarray, epsilon_m: float) -> np.ndarray:
     return _rdp_kernel(points, float(epsilon_m))
 
 
-def path_length(positions: np.ndarray, start: int, stop: int) -> float:
-    """Polyline length (m) from frame ``start`` to frame ``stop`` (inclusive)."""
-    seg = np.diff(positions[start:stop + 1], axis=0)
-    return float(np.linalg.norm(seg, axis=1).sum())
-
-
 def keypoint_tortuosity(positions: np.ndarray, keypoints: np.ndarray, span: int = 2) -> np.ndarray:
     """Tortuosity (1) at each key point over the ``span`` simplified segments on each side.
 

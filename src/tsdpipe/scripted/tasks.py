@@ -259,3 +259,7 @@ class SquareExpert(Expert):
             Phase("hold", lambda: self.up_to, grip=OPEN, duration=0, hold=10_000, noise=0.5 * st.noise),
         ]
         self.trackers = [PhaseTracker(arm, phases, rng)]
+
+
+# The tasks with a scripted expert.
+EXPERTS = {"lift": LiftExpert, "can": CanExpert, "square": SquareExpert}

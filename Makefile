@@ -3,6 +3,7 @@
 #   make test     the test suite                         (PYTEST_ARGS=... to pass options)
 #   make smoke    the whole pipeline on configs/smoke.yaml
 #   make slurm-test  the smoke run through profiles/slurm on a local SLURM cluster (root, Debian)
+#   make lint     snakemake --lint and snakefmt --check;  make report: the smoke run's HTML report
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -16,7 +17,7 @@ SNAKEMAKE_ARGS ?=
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export MUJOCO_GL ?= egl
 
-.PHONY: venv all smoke test slurm-test lint lock clean-results
+.PHONY: venv all smoke test slurm-test lint report lock clean-results
 
 venv: $(STAMP)
 
@@ -44,6 +45,11 @@ slurm-test: venv
 
 lint: venv
 	snakemake --lint
+	snakefmt --check Snakefile rules/
+
+# Snakemake's HTML report of the smoke run (runs it first if needed; CI builds it).
+report: smoke
+	snakemake --configfile configs/smoke.yaml --report results/smoke/report.html
 
 # Re-resolve the full dependency set after changing pyproject.toml (then commit the lock).
 lock: venv

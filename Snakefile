@@ -4,6 +4,7 @@
 
 import os
 
+
 # Absolute, so that `snakemake -s <repo>/Snakefile -d <elsewhere>` finds the default config.
 configfile: os.path.join(workflow.basedir, "config.yaml")
 
@@ -17,10 +18,17 @@ include: "rules/report.smk"
 
 
 # Cheap summaries run where Snakemake runs, not as cluster jobs (each would wait for a status poll).
-localrules: tsd_figures, frames_table, success_table, summary, result_figures, manifest
+localrules:
+    tsd_figures,
+    frames_table,
+    success_table,
+    summary,
+    result_figures,
+    manifest,
 
 
 rule all:
+    default_target: True
     """Everything the configuration describes."""
     input:
         demo_targets(),
@@ -28,4 +36,3 @@ rule all:
         dataset_targets(),
         policy_targets(),
         report_targets(),
-    default_target: True

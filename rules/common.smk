@@ -16,12 +16,22 @@ min_version("9.0")
 
 from tsdcore import interrupts
 from tsdpipe import codedigest, runlock
-from tsdpipe.config import coerce_strings, config_errors, cross_field_errors, load_schema
-from tsdpipe.registry import EXPANSION_DATASETS, FULL_DATASETS, SLICED_DATASETS, BuildParams, ExpansionParams
+from tsdpipe.config import (
+    coerce_strings,
+    config_errors,
+    cross_field_errors,
+    load_schema,
+)
+from tsdpipe.registry import (
+    EXPANSION_DATASETS,
+    FULL_DATASETS,
+    SLICED_DATASETS,
+    BuildParams,
+    ExpansionParams,
+)
 
 REPO = Path(workflow.basedir)
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
-
 
 
 def stop_on(problems):
@@ -45,9 +55,12 @@ RUNNING = workflow.is_main_process and not workflow.output_settings.dryrun
 if RUNNING:
     try:
         for _stale in runlock.claim(os.getcwd()):
-            print(f"removed a stale lock left by a killed run: {_stale}", file=sys.stderr)
+            print(
+                f"removed a stale lock left by a killed run: {_stale}", file=sys.stderr
+            )
     except runlock.ConcurrentRunError as _err:
         raise WorkflowError(str(_err))
+
 
 # Snakemake lets running jobs finish when interrupted: on Ctrl-C or SIGTERM, stop them and their
 # worker processes at once (tsdcore/interrupts.py).
@@ -66,17 +79,25 @@ def require_writable(key, folder, change):
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as err:
-        raise WorkflowError(f"{key}: cannot write to {os.path.abspath(folder)!r} ({err.strerror or err}); "
-                            f"choose a writable folder: {change}") from None
+        raise WorkflowError(
+            f"{key}: cannot write to {os.path.abspath(folder)!r} ({err.strerror or err}); "
+            f"choose a writable folder: {change}"
+        ) from None
 
 
 # Between-workflow cache (`cache: True` rules, activated with --cache by profiles/default).
 # Default location inside the repo (git-ignored); set SNAKEMAKE_OUTPUT_CACHE to share one.
-CACHE_DIR = os.environ.setdefault("SNAKEMAKE_OUTPUT_CACHE", str(REPO / ".cache" / "snakemake"))
+CACHE_DIR = os.environ.setdefault(
+    "SNAKEMAKE_OUTPUT_CACHE", str(REPO / ".cache" / "snakemake")
+)
 if RUNNING:
     require_writable("results_dir", RESULTS, "--config results_dir=<folder>")
-    require_writable("figures_dir", config["figures_dir"], "--config figures_dir=<folder>")
-    require_writable("SNAKEMAKE_OUTPUT_CACHE", CACHE_DIR, "export SNAKEMAKE_OUTPUT_CACHE=<folder>")
+    require_writable(
+        "figures_dir", config["figures_dir"], "--config figures_dir=<folder>"
+    )
+    require_writable(
+        "SNAKEMAKE_OUTPUT_CACHE", CACHE_DIR, "export SNAKEMAKE_OUTPUT_CACHE=<folder>"
+    )
 else:
     Path(CACHE_DIR).mkdir(parents=True, exist_ok=True)
 
@@ -122,7 +143,8 @@ def tsd_options():
 
 def set_options(values):
     """`--set key=value` options, shell-quoted: strings as they are (``--config`` delivers nested
-    numbers as strings, which each CLI converts to its field's type), other values as JSON."""
+    numbers as strings, which each CLI converts to its field's type), other values as JSON.
+    """
     return [
         f"--set {shlex.quote(f'{key}={value if isinstance(value, str) else json.dumps(value)}')}"
         for key, value in sorted(values.items())
@@ -131,7 +153,11 @@ def set_options(values):
 
 def settings_options(section, settings_class):
     """`--set` options for the fields of a settings class (tsdpipe/registry.py) from a config section."""
-    return " ".join(set_options({f.name: section[f.name] for f in dataclasses.fields(settings_class)}))
+    return " ".join(
+        set_options(
+            {f.name: section[f.name] for f in dataclasses.fields(settings_class)}
+        )
+    )
 
 
 def dataset_options():
@@ -146,54 +172,69 @@ def expansion_options():
 
 def dataset_inputs(wildcards):
     """A dataset's inputs: the demos, plus the TSD masks unless it keeps whole trajectories."""
-    inputs = {"demos": result(wildcards.task, "demos.hdf5")}
+    inputs = {"demos": rules.demos.output.demos.format(task=wildcards.task)}
     if wildcards.name not in FULL_DATASETS:
-        inputs["saliency"] = result(wildcards.task, "saliency.h5")
+        inputs["saliency"] = rules.tsd_detect.output.saliency.format(
+            task=wildcards.task
+        )
     return inputs
-
-
-def tsd_targets():
-    return expand(result("{task}", "{name}"), task=TASKS, name=("saliency.h5", "convergence.json")) + expand(
-        figure("{task}", "tsd_{name}.{ext}"), task=TASKS, name=(*TSD_FIGURES, "convergence"), ext=("png", "pdf")
-    )
-
-
-def dataset_targets():
-    expansion = expand(result("{task}", "datasets", "expansion.json"), task=TASKS) if any(
-        n in EXPANSION_DATASETS for n in DATASET_NAMES
-    ) else []
-    return expand(result("{task}", "datasets", "{name}.hdf5"), task=TASKS, name=DATASET_NAMES) + expansion + [
-        result("tables", "frames.csv"),
-        result("tables", "frames.md"),
-    ]
-
-
-POLICY = config["policy"]
 
 
 def policy_seeds(name):
     """Training seeds of dataset ``name``."""
-    return POLICY["seeds_by_dataset"].get(name, POLICY["seeds"])
-
-
-def task_policy(task):
-    """policy.tasks.<task>, or an empty section."""
-    return POLICY["tasks"].get(task, {})
+    return config["policy"]["seeds_by_dataset"].get(name, config["policy"]["seeds"])
 
 
 def policy_options(task):
     """`--set key=value` options of `python -m policy train`: policy.params, then the task's."""
-    return " ".join(set_options({**POLICY["params"], **task_policy(task).get("params", {})}))
+    task_params = lookup(dpath=f"policy/tasks/{task}/params", within=config, default={})
+    return " ".join(set_options({**config["policy"]["params"], **task_params}))
 
 
-def eval_episodes(task):
-    return task_policy(task).get("episodes", POLICY["episodes"])
+# Targets: the outputs of the rules below, expanded over the configuration (called once every
+# rule is defined, from rule all and rule manifest).
+
+
+def demo_targets():
+    """Stage 1 outputs of every task: demo file and replay check."""
+    return expand(
+        [rules.demos.output.demos, rules.replay_check.output.replay], task=TASKS
+    )
+
+
+def tsd_targets():
+    return expand(
+        [
+            rules.tsd_detect.output.saliency,
+            rules.tsd_convergence.output.curves,
+            rules.tsd_convergence.output.png,
+            rules.tsd_convergence.output.pdf,
+            *rules.tsd_figures.output.figures,
+        ],
+        task=TASKS,
+    )
+
+
+def dataset_targets():
+    expansion = (
+        expand(rules.expansion_datasets.output.report, task=TASKS)
+        if any(n in EXPANSION_DATASETS for n in DATASET_NAMES)
+        else []
+    )
+    return (
+        expand(rules.dataset.output.data, task=TASKS, name=DATASET_NAMES)
+        + expansion
+        + [
+            rules.frames_table.output.csv,
+            rules.frames_table.output.md,
+        ]
+    )
 
 
 def eval_targets():
     """Every evaluation JSON: per task, dataset and that dataset's training seeds."""
     return [
-        result(task, "eval", name, f"seed{seed}.json")
+        rules.evaluate_policy.output.outcomes.format(task=task, name=name, seed=seed)
         for task in TASKS
         for name in DATASET_NAMES
         for seed in policy_seeds(name)
@@ -201,22 +242,29 @@ def eval_targets():
 
 
 def policy_targets():
-    return eval_targets() + [result("tables", "success.csv"), result("tables", "comparisons.csv")]
+    return eval_targets() + [
+        rules.success_table.output.csv,
+        rules.comparisons.output.csv,
+    ]
+
+
+def figure_targets():
+    return [
+        path for name in RESULT_FIGURES for path in rules.result_figures.output[name]
+    ]
 
 
 def report_targets():
-    return [result("summary.md"), result("manifest.json")] + expand(
-        figure("{name}.{ext}"), name=RESULT_FIGURES, ext=("png", "pdf")
-    )
+    return [rules.summary.output.md, rules.manifest.output.manifest] + figure_targets()
 
 
 def manifest_inputs():
     """Every artifact the manifest vouches for: all targets but the manifest itself."""
-    return demo_targets() + tsd_targets() + dataset_targets() + policy_targets() + [
-        result("summary.md")
-    ] + expand(figure("{name}.{ext}"), name=RESULT_FIGURES, ext=("png", "pdf"))
-
-
-def demo_targets():
-    """Stage 1 outputs of every task: demo file and replay check."""
-    return expand(result("{task}", "{name}"), task=TASKS, name=["demos.hdf5", "replay.json"])
+    return (
+        demo_targets()
+        + tsd_targets()
+        + dataset_targets()
+        + policy_targets()
+        + [rules.summary.output.md]
+        + figure_targets()
+    )

@@ -11,23 +11,25 @@ rule dataset:
         data=result("{task}", "datasets", "{name}.hdf5"),
         digest=result("{task}", "datasets", "{name}.hdf5.sha256"),
         row=result("{task}", "datasets", "{name}.json"),
-    wildcard_constraints:
-        name="|".join(SLICED_DATASETS),
-    params:
-        task="{task}",
-        name="{name}",
-        saliency=lambda wildcards, input: f"--saliency {input.saliency}" if "saliency" in input.keys() else "",
-        options=dataset_options(),
-        code=DATASET_CODE,
     log:
         log_path("{task}", "dataset_{name}.log"),
+    wildcard_constraints:
+        name="|".join(SLICED_DATASETS),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
-    cache: True
     threads: 1
     resources:
         mem_mb=4000,
         runtime=20,
+    params:
+        task="{task}",
+        name="{name}",
+        saliency=lambda wildcards, input: (
+            f"--saliency {input.saliency}" if "saliency" in input.keys() else ""
+        ),
+        options=dataset_options(),
+        code=DATASET_CODE,
     shell:
         "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
         " --demos {input.demos} {params.saliency} {params.options}"
@@ -39,10 +41,11 @@ EXPANSION_CODE = code_digest("tsdpipe.expansion")
 
 rule expansion_datasets:
     """A3_expand_salient (A3 + simulator re-recordings of held-out salient intervals) and
-    A3_expand_full (A3 + as many frames of whole held-out demos), with rows and a cost report."""
+    A3_expand_full (A3 + as many frames of whole held-out demos), with rows and a cost report.
+    """
     input:
-        demos=result("{task}", "demos.hdf5"),
-        saliency=result("{task}", "saliency.h5"),
+        demos=rules.demos.output.demos,
+        saliency=rules.tsd_detect.output.saliency,
     output:
         salient=result("{task}", "datasets", "A3_expand_salient.hdf5"),
         salient_digest=result("{task}", "datasets", "A3_expand_salient.hdf5.sha256"),
@@ -51,20 +54,20 @@ rule expansion_datasets:
         full_digest=result("{task}", "datasets", "A3_expand_full.hdf5.sha256"),
         full_row=result("{task}", "datasets", "A3_expand_full.json"),
         report=result("{task}", "datasets", "expansion.json"),
+    log:
+        log_path("{task}", "dataset_expansion.log"),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=60,
     params:
         task="{task}",  # the cache key hashes params, not wildcards
         options=dataset_options(),
         expansion=expansion_options(),
         code=EXPANSION_CODE,
-    log:
-        log_path("{task}", "dataset_expansion.log"),
-    conda:
-        "../envs/pipeline.yaml"
-    cache: True
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=60,
     shell:
         "python -m tsdpipe.expansion build --task {params.task} --demos {input.demos}"
         " --saliency {input.saliency} {params.options} {params.expansion}"
@@ -76,13 +79,17 @@ rule expansion_datasets:
 rule frames_table:
     """results/tables/frames.csv (task, dataset, demos, segments, frames, ...) and its Markdown twin."""
     input:
-        expand(result("{task}", "datasets", "{name}.json"), task=TASKS, name=DATASET_NAMES),
+        rows=expand(rules.dataset.output.row, task=TASKS, name=DATASET_NAMES),
     output:
-        csv=report(result("tables", "frames.csv"), caption="../report/frames.rst", category="Tables"),
+        csv=report(
+            result("tables", "frames.csv"),
+            caption="../report/frames.rst",
+            category="Tables",
+        ),
         md=result("tables", "frames.md"),
     log:
         log_path("frames_table.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
-        "python -m tsdpipe.datasets table {input} --csv {output.csv} --md {output.md} 2> {log}"
+        "python -m tsdpipe.datasets table {input.rows} --csv {output.csv} --md {output.md} 2> {log}"

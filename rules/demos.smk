@@ -1,11 +1,10 @@
 # Stage 1: demonstrations per task, in Robomimic's HDF5 layout, from the scripted expert
 # (offline default) or downloaded Robomimic PH files.
 
-DEMOS = config["demos"]
 DEMO_CODE = code_digest("tsdpipe.demos")
 
 
-if DEMOS["source"] == "scripted":
+if config["demos"]["source"] == "scripted":
 
     rule demos:
         """Successful demos of the robosuite scripted expert."""
@@ -13,20 +12,20 @@ if DEMOS["source"] == "scripted":
             demos=result("{task}", "demos.hdf5"),
             digest=result("{task}", "demos.hdf5.sha256"),
             stats=result("{task}", "demos.json"),
-        params:
-            task="{task}",  # the cache key hashes params, not wildcards
-            n_demos=DEMOS["n_demos"],
-            seed=DEMOS["seed"],
-            code=DEMO_CODE,
         log:
             log_path("{task}", "demos.log"),
+        cache: True
         conda:
             "../envs/pipeline.yaml"
-        cache: True
         threads: 1
         resources:
             mem_mb=2000,
             runtime=120,
+        params:
+            task="{task}",  # the cache key hashes params, not wildcards
+            n_demos=lookup(dpath="demos/n_demos", within=config),
+            seed=lookup(dpath="demos/seed", within=config),
+            code=DEMO_CODE,
         shell:
             "python -m tsdpipe.demos scripted --task {params.task} --n-demos {params.n_demos}"
             " --seed {params.seed} --out {output.demos} --stats {output.stats} 2> {log}"
@@ -39,25 +38,25 @@ else:
             demos=result("{task}", "demos.hdf5"),
             digest=result("{task}", "demos.hdf5.sha256"),
             stats=result("{task}", "demos.json"),
-        params:
-            task="{task}",
-            version=DEMOS["robomimic"]["version"],
-            base_url=(
-                f"--base-url {DEMOS['robomimic']['base_url']}"
-                if DEMOS["robomimic"]["base_url"]
-                else ""
-            ),
-            data_dir=DEMOS["robomimic"]["data_dir"],
-            code=DEMO_CODE,
         log:
             log_path("{task}", "demos.log"),
+        cache: True
         conda:
             "../envs/pipeline.yaml"
-        cache: True
         threads: 1
         resources:
             mem_mb=4000,
             runtime=60,
+        params:
+            task="{task}",
+            version=lookup(dpath="demos/robomimic/version", within=config),
+            base_url=(
+                f"--base-url {config['demos']['robomimic']['base_url']}"
+                if config["demos"]["robomimic"]["base_url"]
+                else ""
+            ),
+            data_dir=lookup(dpath="demos/robomimic/data_dir", within=config),
+            code=DEMO_CODE,
         shell:
             "python -m tsdpipe.demos robomimic --task {params.task} --version {params.version}"
             " --data-dir {params.data_dir} {params.base_url}"
@@ -67,21 +66,21 @@ else:
 rule replay_check:
     """Share of demos whose recorded actions replay to success from their initial state."""
     input:
-        result("{task}", "demos.hdf5"),
+        demos=rules.demos.output.demos,
     output:
-        result("{task}", "replay.json"),
-    params:
-        task="{task}",
-        n_demos=DEMOS["replay_demos"],
-        code=DEMO_CODE,
+        replay=result("{task}", "replay.json"),
     log:
         log_path("{task}", "replay.log"),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
-    cache: True
     threads: 1
     resources:
         mem_mb=2000,
         runtime=60,
+    params:
+        task="{task}",
+        n_demos=lookup(dpath="demos/replay_demos", within=config),
+        code=DEMO_CODE,
     shell:
-        "python -m tsdpipe.demos replay {input} --n-demos {params.n_demos} --out {output} 2> {log}"
+        "python -m tsdpipe.demos replay {input.demos} --n-demos {params.n_demos} --out {output.replay} 2> {log}"

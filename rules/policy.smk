@@ -9,28 +9,28 @@ rule train_policy:
     Resumes from the job's own checkpoint after an interruption (same config and data only).
     """
     input:
-        result("{task}", "datasets", "{name}.hdf5"),
+        data=rules.dataset.output.data,
     output:
         policy=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt"),
         digest=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt.sha256"),
         summary=result("{task}", "policies", "{name}", "seed{seed}", "train.json"),
+    log:
+        log_path("{task}", "train_{name}_seed{seed}.log"),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=120,
     params:
         key="{task}/{name}/{seed}",  # the cache key hashes params, not wildcards
         seed="{seed}",
         options=lambda wildcards: policy_options(wildcards.task),
         out_dir=lambda wildcards, output: os.path.dirname(output.policy),
         code=POLICY_CODE,
-    log:
-        log_path("{task}", "train_{name}_seed{seed}.log"),
-    conda:
-        "../envs/pipeline.yaml"
-    cache: True
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=120,
     shell:
-        "python -m policy train --data {input} --out {params.out_dir} --auto-resume --no-progress"
+        "python -m policy train --data {input.data} --out {params.out_dir} --auto-resume --no-progress"
         " --set seed={params.seed} --set num_threads={threads} {params.options} 2> {log}"
 
 
@@ -40,55 +40,67 @@ rule evaluate_policy:
     Every policy of a task starts episode i from the same state (policy.eval_seed): paired.
     """
     input:
-        policy=result("{task}", "policies", "{name}", "seed{seed}", "policy.pt"),
-        data=result("{task}", "datasets", "{name}.hdf5"),
+        policy=rules.train_policy.output.policy,
+        data=rules.dataset.output.data,
     output:
-        result("{task}", "eval", "{name}", "seed{seed}.json"),
-    params:
-        key="{task}/{name}/{seed}",
-        eval_seed=POLICY["eval_seed"],
-        name="{name}",
-        episodes=lambda wildcards: eval_episodes(wildcards.task),
-        workers=POLICY["eval_workers"],
-        code=POLICY_CODE,
+        outcomes=result("{task}", "eval", "{name}", "seed{seed}.json"),
     log:
         log_path("{task}", "eval_{name}_seed{seed}.log"),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
-    cache: True
-    threads: POLICY["eval_workers"]
+    threads: lookup(dpath="policy/eval_workers", within=config)
     resources:
-        mem_mb=2000 * POLICY["eval_workers"],
+        mem_mb=2000 * lookup(dpath="policy/eval_workers", within=config),
         runtime=60,
+    params:
+        key="{task}/{name}/{seed}",
+        eval_seed=lookup(dpath="policy/eval_seed", within=config),
+        name="{name}",
+        episodes=lookup(
+            dpath="policy/tasks/{task}/episodes",
+            within=config,
+            default=config["policy"]["episodes"],
+        ),
+        workers=lookup(dpath="policy/eval_workers", within=config),
+        code=POLICY_CODE,
     shell:
         "python -m policy evaluate --policy {input.policy} --data {input.data} --episodes {params.episodes}"
         " --seed {params.eval_seed} --workers {params.workers} --tag dataset={params.name}"
-        " --out {output} 2> {log}"
+        " --out {output.outcomes} 2> {log}"
 
 
 rule success_table:
     """results/tables/success.csv: task, dataset, seed, eval_seed, episodes, successes, success_rate."""
     input:
-        eval_targets(),
+        outcomes=eval_targets(),
     output:
-        report(result("tables", "success.csv"), caption="../report/success.rst", category="Tables"),
+        csv=report(
+            result("tables", "success.csv"),
+            caption="../report/success.rst",
+            category="Tables",
+        ),
     log:
         log_path("success_table.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
-        "python -m tsdpipe.reports success {input} --csv {output} 2> {log}"
+        "python -m tsdpipe.reports success {input.outcomes} --csv {output.csv} 2> {log}"
 
 
 rule comparisons:
     """results/tables/comparisons.csv: paired differences of pooled success between datasets."""
     input:
-        eval_targets(),
+        outcomes=eval_targets(),
     output:
-        report(result("tables", "comparisons.csv"), caption="../report/comparisons.rst", category="Tables"),
+        csv=report(
+            result("tables", "comparisons.csv"),
+            caption="../report/comparisons.rst",
+            category="Tables",
+        ),
     log:
         log_path("comparisons.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
-        "python -m tsdpipe.reports comparisons {input} --csv {output} 2> {log}"
+        "python -m tsdpipe.reports comparisons {input.outcomes} --csv {output.csv} 2> {log}"

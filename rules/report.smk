@@ -4,26 +4,28 @@
 rule summary:
     """results/summary.md: per task, frames and success of every dataset side by side."""
     input:
-        frames=result("tables", "frames.csv"),
-        success=result("tables", "success.csv"),
-        comparisons=result("tables", "comparisons.csv"),
+        frames=rules.frames_table.output.csv,
+        success=rules.success_table.output.csv,
+        comparisons=rules.comparisons.output.csv,
     output:
-        report(result("summary.md"), caption="../report/summary.rst", category="Tables"),
+        md=report(
+            result("summary.md"), caption="../report/summary.rst", category="Tables"
+        ),
     log:
         log_path("summary.log"),
     conda:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports summary --frames {input.frames} --success {input.success}"
-        " --comparisons {input.comparisons} --out {output} 2> {log}"
+        " --comparisons {input.comparisons} --out {output.md} 2> {log}"
 
 
 rule result_figures:
     """Success vs frames per task, the ablation and expansion bars, the comparisons' forest plot."""
     input:
-        frames=result("tables", "frames.csv"),
-        success=result("tables", "success.csv"),
-        comparisons=result("tables", "comparisons.csv"),
+        frames=rules.frames_table.output.csv,
+        success=rules.success_table.output.csv,
+        comparisons=rules.comparisons.output.csv,
     output:
         success_vs_frames=report(
             multiext(figure("success_vs_frames"), ".png", ".pdf"),
@@ -31,20 +33,28 @@ rule result_figures:
             category="Results",
         ),
         ablations=report(
-            multiext(figure("ablations"), ".png", ".pdf"), caption="../report/ablations.rst", category="Results"
+            multiext(figure("ablations"), ".png", ".pdf"),
+            caption="../report/ablations.rst",
+            category="Results",
         ),
         expansion=report(
-            multiext(figure("expansion"), ".png", ".pdf"), caption="../report/expansion.rst", category="Results"
+            multiext(figure("expansion"), ".png", ".pdf"),
+            caption="../report/expansion.rst",
+            category="Results",
         ),
         comparisons=report(
-            multiext(figure("comparisons"), ".png", ".pdf"), caption="../report/forest.rst", category="Results"
+            multiext(figure("comparisons"), ".png", ".pdf"),
+            caption="../report/forest.rst",
+            category="Results",
         ),
-    params:
-        stem=lambda wildcards, output: {name: output[name][0].removesuffix(".png") for name in RESULT_FIGURES},
     log:
         log_path("result_figures.log"),
     conda:
         "../envs/pipeline.yaml"
+    params:
+        stem=lambda wildcards, output: {
+            name: output[name][0].removesuffix(".png") for name in RESULT_FIGURES
+        },
     shell:
         "python -m tsdpipe.reports figures --frames {input.frames} --success {input.success}"
         " --comparisons {input.comparisons} --success-vs-frames {params.stem[success_vs_frames]}"
@@ -57,14 +67,14 @@ rule manifest:
     input:
         artifacts=manifest_inputs(),
     output:
-        result("manifest.json"),
-    params:
-        config=shlex.quote(json.dumps(config, sort_keys=True)),
-        repo=str(REPO),
+        manifest=result("manifest.json"),
     log:
         log_path("manifest.log"),
     conda:
         "../envs/pipeline.yaml"
+    params:
+        config=shlex.quote(json.dumps(config, sort_keys=True)),
+        repo=str(REPO),
     shell:
         "python -m tsdpipe.reports manifest {input.artifacts} --config-json {params.config}"
-        " --repo {params.repo} --out {output} 2> {log}"
+        " --repo {params.repo} --out {output.manifest} 2> {log}"

@@ -6,48 +6,53 @@ TSD_CODE = code_digest("tsd")
 rule tsd_detect:
     """Precise and agile masks of every demo, with the curves behind them."""
     input:
-        result("{task}", "demos.hdf5"),
+        demos=rules.demos.output.demos,
     output:
         saliency=result("{task}", "saliency.h5"),
         digest=result("{task}", "saliency.h5.sha256"),
         summary=result("{task}", "saliency.json"),
-    params:
-        task="{task}",
-        options=tsd_options(),
-        code=TSD_CODE,
     log:
         log_path("{task}", "tsd_detect.log"),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
-    cache: True
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
+    params:
+        task="{task}",
+        options=tsd_options(),
+        code=TSD_CODE,
     shell:
-        "python -m tsd detect {input} --out {output.saliency} --summary {output.summary}"
+        "python -m tsd detect {input.demos} --out {output.saliency} --summary {output.summary}"
         " {params.options} 2> {log}"
 
 
 rule tsd_figures:
     """3-D trajectories by label, entropy valleys, centripetal-acceleration peaks."""
     input:
-        saliency=result("{task}", "saliency.h5"),
-        demos=result("{task}", "demos.hdf5"),
+        saliency=rules.tsd_detect.output.saliency,
+        demos=rules.demos.output.demos,
     output:
-        report(
-            multiext(figure("{task}", "tsd_"), *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")]),
+        figures=report(
+            multiext(
+                figure("{task}", "tsd_"),
+                *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")],
+            ),
             caption="../report/saliency.rst",
             category="Saliency",
             subcategory="{task}",
         ),
-    params:
-        prefix=lambda wildcards, output: output[0].removesuffix(f"{TSD_FIGURES[0]}.png"),
     log:
         log_path("{task}", "tsd_figures.log"),
     conda:
         "../envs/pipeline.yaml"
     threads: 1
+    params:
+        prefix=lambda wildcards, output: output.figures[0].removesuffix(
+            f"{TSD_FIGURES[0]}.png"
+        ),
     shell:
         "python -m tsd plot {input.saliency} --demos {input.demos} --prefix {params.prefix}"
         " --title {wildcards.task} 2> {log}"
@@ -56,25 +61,25 @@ rule tsd_figures:
 rule tsd_convergence:
     """ΔM (agile consensus) and ΔH (entropy curve) as demos are added one at a time."""
     input:
-        result("{task}", "demos.hdf5"),
+        demos=rules.demos.output.demos,
     output:
         curves=result("{task}", "convergence.json"),
         png=figure("{task}", "tsd_convergence.png"),
         pdf=figure("{task}", "tsd_convergence.pdf"),
+    log:
+        log_path("{task}", "tsd_convergence.log"),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
     params:
         task="{task}",
         options=tsd_options(),
         stem=lambda wildcards, output: output.png.removesuffix(".png"),
         code=TSD_CODE,
-    log:
-        log_path("{task}", "tsd_convergence.log"),
-    conda:
-        "../envs/pipeline.yaml"
-    cache: True
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=30,
     shell:
-        "python -m tsd convergence {input} --out {output.curves} --figure {params.stem}"
+        "python -m tsd convergence {input.demos} --out {output.curves} --figure {params.stem}"
         " --title {params.task} {params.options} 2> {log}"

@@ -1,135 +1,43 @@
-"""tsdpipe.download against a real HTTP server on 127.0.0.1 that misbehaves on purpose.
+"""tsdpipe.download against a Hub stand-in on 127.0.0.1 that misbehaves on purpose.
 
-The server (http.server in a thread) serves in-memory files and supports ``Range``. Its
-``mode`` picks a failure: 404, 503, truncated bodies, corrupted bytes, a connection dropped
-(or reset, or stalled) mid-body on the first request, or ignoring ``Range``.
+Every case runs twice: through :func:`tsdpipe.download.hub_download` (huggingface_hub's
+``hf_hub_download``, endpoint set to the local server) and through
+:func:`tsdpipe.download.download` (a plain URL on the same server). See ``loopback_hub`` for
+the server and its failure modes.
 """
 
 from __future__ import annotations
 
 import hashlib
-import http.server
 import json
 import os
-import re
 import socket
-import struct
-import threading
 import time
 
+import huggingface_hub.constants
 import pytest
+from huggingface_hub import hf_hub_url
 
+from loopback_hub import COMMIT, DROP_AFTER, Server, hub_env
 from tsdpipe import download as dl
 
 SIZE = 300_000  # bytes served; several socket reads, well under a second on loopback
-DROP_AFTER = 100_000  # bytes sent before the first request is cut off
-TRUNCATE_AT = SIZE - 5_000  # a truncating server never sends bytes past this offset
-
-
-class Handler(http.server.BaseHTTPRequestHandler):
-    """Serves ``server.files``; ``server.mode`` selects the misbehaviour."""
-
-    def log_message(self, *args):  # keep pytest output clean
-        pass
-
-    def do_GET(self):
-        server = self.server
-        with server.lock:
-            server.requests.append({"path": self.path, "range": self.headers.get("Range")})
-            first = len(server.requests) == 1
-        mode = server.mode
-        if mode == "404" or self.path not in server.files:
-            self.send_error(404)
-            return
-        if mode == "503":
-            self.send_error(503)
-            return
-        body = server.files[self.path]
-        if mode == "corrupted":
-            body = bytes(b ^ 0x5A for b in body)  # same length, different content
-        start = self._range_start()
-        if start is not None and start >= len(body):
-            self.send_response(416)
-            self.send_header("Content-Range", f"bytes */{len(body)}")
-            self.send_header("Content-Length", "0")
-            self.end_headers()
-            return
-        ignore_range = mode == "ignore_range" or (mode == "drop_then_ignore_range" and not first)
-        if start is None or ignore_range:
-            start = 0
-            self.send_response(200)
-        else:
-            self.send_response(206)
-            self.send_header("Content-Range", f"bytes {start}-{len(body) - 1}/{len(body)}")
-        self.send_header("Content-Length", str(len(body) - start))
-        self.send_header("Accept-Ranges", "bytes")
-        self.end_headers()
-        self._send_body(body, start, mode, first)
-
-    def _range_start(self) -> int | None:
-        match = re.fullmatch(r"bytes=(\d+)-", self.headers.get("Range", ""))
-        return int(match.group(1)) if match else None
-
-    def _send_body(self, body: bytes, start: int, mode: str, first: bool) -> None:
-        if mode == "truncated":
-            self.wfile.write(body[start:TRUNCATE_AT])  # fewer bytes than Content-Length
-            self._close()
-        elif first and mode in ("drop", "drop_then_ignore_range"):
-            self.wfile.write(body[start:DROP_AFTER])
-            self._close()
-        elif first and mode == "reset":
-            self.wfile.write(body[start:DROP_AFTER])
-            time.sleep(0.05)  # let the bytes leave before the RST
-            # SO_LINGER 0: close() sends a TCP RST, the client sees ECONNRESET mid-body.
-            self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-            self.connection.close()
-        elif first and mode == "stall":
-            self.wfile.write(body[start:DROP_AFTER])
-            time.sleep(self.server.stall_s)  # longer than the client's read timeout
-            self._close()
-        else:
-            self.wfile.write(body[start:])
-
-    def _close(self) -> None:
-        self.wfile.flush()
-        self.connection.shutdown(socket.SHUT_RDWR)
-        self.close_connection = True
-
-
-class Server(http.server.ThreadingHTTPServer):
-    daemon_threads = True
-
-    def __init__(self):
-        super().__init__(("127.0.0.1", 0), Handler)
-        self.files: dict[str, bytes] = {}
-        self.mode = "normal"
-        self.requests: list[dict] = []
-        self.lock = threading.Lock()
-        self.stall_s = 1.0
-
-    def handle_error(self, request, client_address):
-        pass  # broken pipes after deliberate drops are expected
-
-    def url(self, path: str) -> str:
-        return f"http://127.0.0.1:{self.server_address[1]}{path}"
+TRUNCATE_AT = SIZE - 50_000  # a truncating server never sends bytes past this offset
+REPO = "test/repo"
+NAME = "data/file.bin"
 
 
 @pytest.fixture(autouse=True)
-def no_proxy(monkeypatch):
-    # A proxy from the environment would answer instead of (or for) the local server.
-    for name in ("http_proxy", "https_proxy", "HTTP_PROXY", "HTTPS_PROXY", "all_proxy", "ALL_PROXY"):
-        monkeypatch.delenv(name, raising=False)
+def hub(monkeypatch, tmp_path):
+    hub_env(monkeypatch, tmp_path)
 
 
 @pytest.fixture
 def server():
-    srv = Server()
-    srv.files["/data/file.bin"] = os.urandom(SIZE)
-    thread = threading.Thread(target=srv.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True)
-    thread.start()
-    yield srv
-    srv.shutdown()
-    srv.server_close()
+    with Server() as srv:
+        srv.files[NAME] = os.urandom(SIZE)
+        srv.truncate_at = TRUNCATE_AT
+        yield srv
 
 
 @pytest.fixture
@@ -137,10 +45,41 @@ def paths(tmp_path):
     return tmp_path / "data" / "file.bin", tmp_path / "downloads.lock.json"
 
 
-def fetch(server, paths, **options):
-    dest, lock = paths
+@pytest.fixture(params=["hub", "plain"])
+def kind(request):
+    return request.param
+
+
+def requested_url(kind: str, endpoint: str) -> str:
+    if kind == "hub":
+        return hf_hub_url(REPO, NAME, repo_type="dataset", revision="main", endpoint=endpoint)
+    return f"{endpoint}/{NAME}"
+
+
+def get(kind: str, endpoint: str, dest, lock, **options):
     options = {"retries": 2, "retry_wait_s": 0.0, "progress": False, **options}
-    return dl.download(server.url("/data/file.bin"), dest, lock_path=lock, **options)
+    if kind == "hub":
+        return dl.hub_download(REPO, NAME, dest, lock_path=lock, revision="main", endpoint=endpoint, **options)
+    return dl.download(requested_url(kind, endpoint), dest, lock_path=lock, **options)
+
+
+@pytest.fixture
+def fetch(server, paths, kind):
+    return lambda **options: get(kind, server.endpoint, *paths, **options)
+
+
+@pytest.fixture
+def url(server, kind):
+    """The URL requested, named in error messages."""
+    return requested_url(kind, server.endpoint)
+
+
+@pytest.fixture
+def recorded_url(server, kind):
+    """The URL in the lock file: a Hub file's names the commit the revision resolved to."""
+    if kind == "hub":
+        return hf_hub_url(REPO, NAME, repo_type="dataset", revision=COMMIT, endpoint=server.endpoint)
+    return requested_url(kind, server.endpoint)
 
 
 def sha(data: bytes) -> str:
@@ -150,177 +89,194 @@ def sha(data: bytes) -> str:
 def assert_no_final_file(paths):
     dest, _ = paths
     assert not dest.exists(), "a failed download left a file at the final path"
+    assert not dest.parent.exists() or list(dest.parent.iterdir()) == [], "staging files were left behind"
+
+
+def leave_staging(paths, content: bytes) -> None:
+    """What an interrupted run may leave: files in the staging folder, an old-style .part."""
+    dest, _ = paths
+    staging = dest.with_name(".file.bin.download")
+    for path in (staging / NAME, staging / dest.name, dest.with_name("file.bin.part")):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content)
 
 
 # ---- success paths and the lock file ------------------------------------------------------
 
 
-def test_download_writes_file_and_lock(server, paths, capsys):
+def test_download_writes_file_and_lock(fetch, server, paths, recorded_url, capsys):
     dest, lock = paths
-    assert fetch(server, paths, progress=True) == dest
-    assert dest.read_bytes() == server.files["/data/file.bin"]
-    assert not dest.with_name("file.bin.part").exists()
+    assert fetch(progress=True) == dest
+    assert dest.read_bytes() == server.files[NAME]
+    assert list(dest.parent.iterdir()) == [dest], "staging files were left behind"
     entry = json.loads(lock.read_text())["files"]["data/file.bin"]
-    assert entry == {"url": server.url("/data/file.bin"), "size": SIZE,
-                     "sha256": sha(server.files["/data/file.bin"])}
+    assert entry == {"url": recorded_url, "size": SIZE, "sha256": sha(server.files[NAME])}
     assert "file.bin" in capsys.readouterr().err  # the tqdm bar
 
 
-def test_second_use_verifies_without_downloading(server, paths):
-    fetch(server, paths)
-    fetch(server, paths)
-    assert len(server.requests) == 1
+def test_second_use_verifies_without_downloading(fetch, server):
+    fetch()
+    sent = len(server.requests)
+    fetch()
+    assert len(server.requests) == sent and len(server.gets()) == 1
 
 
-def test_tampered_file_is_an_error_and_kept(server, paths):
+def test_tampered_file_is_an_error_and_kept(fetch, server, paths):
     dest, lock = paths
-    fetch(server, paths)
+    fetch()
     tampered = bytearray(dest.read_bytes())
     tampered[10] ^= 0xFF
     dest.write_bytes(bytes(tampered))
     with pytest.raises(dl.IntegrityError) as info:
-        fetch(server, paths)
+        fetch()
     message = str(info.value)
     assert str(dest) in message
-    assert f"expected {sha(server.files['/data/file.bin'])}" in message
+    assert f"expected {sha(server.files[NAME])}" in message
     assert f"actual {sha(bytes(tampered))}" in message
     assert dest.read_bytes() == bytes(tampered), "a mismatching file must not be overwritten silently"
-    assert len(server.requests) == 1
+    assert len(server.gets()) == 1
 
 
-def test_tampered_size_is_an_error(server, paths):
+def test_tampered_size_is_an_error(fetch, paths):
     dest, _ = paths
-    fetch(server, paths)
+    fetch()
     with open(dest, "ab") as handle:
         handle.write(b"extra")
     with pytest.raises(dl.IntegrityError, match=rf"size {SIZE + 5} bytes differs from the {SIZE} bytes"):
-        fetch(server, paths)
+        fetch()
 
 
-def test_force_downloads_again_after_tampering(server, paths):
+def test_force_downloads_again_after_tampering(fetch, server, paths):
     dest, _ = paths
-    fetch(server, paths)
+    fetch()
     dest.write_bytes(b"garbage")
-    fetch(server, paths, force=True)
-    assert dest.read_bytes() == server.files["/data/file.bin"]
+    fetch(force=True)
+    assert dest.read_bytes() == server.files[NAME]
 
 
-def test_file_without_lock_entry_is_adopted(server, paths):
+def test_file_without_lock_entry_is_adopted(fetch, server, paths):
     dest, lock = paths
     dest.parent.mkdir(parents=True)
     dest.write_bytes(b"placed by hand")
-    fetch(server, paths)
+    fetch()
     assert json.loads(lock.read_text())["files"]["data/file.bin"]["sha256"] == sha(b"placed by hand")
     assert server.requests == []
 
 
-def test_invalid_lock_file_is_an_error(server, paths):
+def test_invalid_lock_file_is_an_error(fetch, paths):
     _, lock = paths
     lock.write_text("{not json")
     with pytest.raises(dl.DownloadError, match="not valid JSON"):
-        fetch(server, paths)
+        fetch()
 
 
 # ---- failures: each leaves nothing at the final path ----------------------------------------
 
 
-def test_corrupted_download_against_lock(server, paths):
+def test_corrupted_download_against_lock(fetch, server, paths, recorded_url):
     dest, _ = paths
-    fetch(server, paths)
+    fetch()
     dest.unlink()
     server.mode = "corrupted"
     with pytest.raises(dl.IntegrityError) as info:
-        fetch(server, paths)
-    corrupted = bytes(b ^ 0x5A for b in server.files["/data/file.bin"])
+        fetch()
+    corrupted = bytes(b ^ 0x5A for b in server.files[NAME])
     message = str(info.value)
-    assert server.url("/data/file.bin") in message and str(dest) in message
-    assert f"expected {sha(server.files['/data/file.bin'])}" in message
+    assert recorded_url in message and str(dest) in message
+    assert f"expected {sha(server.files[NAME])}" in message
     assert f"actual {sha(corrupted)}" in message
-    assert_no_final_file(paths)
-    assert not dest.with_name("file.bin.part").exists(), "corrupted bytes must not be resumed from"
+    assert_no_final_file(paths)  # corrupted bytes are not kept to be resumed from
 
 
-def test_not_found(server, paths):
+def test_not_found(fetch, server, paths, url):
     server.mode = "404"
     with pytest.raises(dl.DownloadError, match="HTTP 404") as info:
-        fetch(server, paths)
-    assert server.url("/data/file.bin") in str(info.value)
+        fetch()
+    assert url in str(info.value)
     assert len(server.requests) == 1, "a 404 is not retried"
     assert_no_final_file(paths)
     assert not paths[1].exists()
 
 
-def test_server_error_is_retried_then_reported(server, paths):
+def test_server_error_is_retried_then_reported(fetch, server, paths):
     server.mode = "503"
     with pytest.raises(dl.DownloadError, match=r"after 3 attempts.*HTTP 503"):
-        fetch(server, paths)
+        fetch()
     assert len(server.requests) == 3
     assert_no_final_file(paths)
 
 
-def test_truncated_body(server, paths):
+def test_truncated_body(fetch, server, paths, url):
     dest, _ = paths
     server.mode = "truncated"
     with pytest.raises(dl.DownloadError) as info:
-        fetch(server, paths)
+        fetch()
     message = str(info.value)
-    assert server.url("/data/file.bin") in message
-    assert f"received {TRUNCATE_AT} of {SIZE} bytes" in message
+    assert url in message and "after 3 attempts" in message
+    # Within an attempt the transfer is resumed from the last whole chunk received.
+    assert f"bytes={TRUNCATE_AT}-" in [r["range"] for r in server.gets()]
     assert_no_final_file(paths)
-    # The partial data is kept, and a later run resumes it instead of starting over.
-    assert dest.with_name("file.bin.part").stat().st_size == TRUNCATE_AT
+    # huggingface_hub keeps no partial data between runs: a later run downloads it whole.
     server.mode = "normal"
-    fetch(server, paths)
-    assert server.requests[-1]["range"] == f"bytes={TRUNCATE_AT}-"
-    assert dest.read_bytes() == server.files["/data/file.bin"]
+    fetch()
+    assert server.gets()[-1]["range"] is None
+    assert dest.read_bytes() == server.files[NAME]
 
 
 @pytest.mark.parametrize("mode", ["drop", "reset"])
-def test_interrupted_transfer_resumes(server, paths, mode):
+def test_interrupted_transfer_resumes(fetch, server, paths, mode):
     dest, _ = paths
     server.mode = mode
-    fetch(server, paths)
-    assert dest.read_bytes() == server.files["/data/file.bin"]
-    assert len(server.requests) == 2
+    fetch()
+    assert dest.read_bytes() == server.files[NAME]
+    assert len(server.gets()) == 2
     if mode == "drop":  # after a clean close the client holds exactly DROP_AFTER bytes
-        assert server.requests[1]["range"] == f"bytes={DROP_AFTER}-"
+        assert server.gets()[1]["range"] == f"bytes={DROP_AFTER}-"
 
 
-def test_stalled_transfer_times_out_and_resumes(server, paths):
+def test_stalled_transfer_times_out_and_resumes(fetch, server, paths, monkeypatch):
     dest, _ = paths
     server.mode = "stall"
-    server.stall_s = 1.0
-    fetch(server, paths, read_timeout_s=0.3)
-    assert dest.read_bytes() == server.files["/data/file.bin"]
-    assert server.requests[1]["range"] == f"bytes={DROP_AFTER}-"
+    server.stall_s = 5.0
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_DOWNLOAD_TIMEOUT", 0.3)
+    start = time.monotonic()
+    fetch()
+    assert time.monotonic() - start < server.stall_s, "the read timeout did not end the stalled read"
+    assert dest.read_bytes() == server.files[NAME]
+    assert server.gets()[1]["range"] == f"bytes={DROP_AFTER}-"
 
 
-def test_server_ignoring_range_restarts(server, paths):
+def test_server_ignoring_range_restarts(fetch, server, paths):
     dest, _ = paths
     server.mode = "drop_then_ignore_range"
-    fetch(server, paths)
-    assert server.requests[1]["range"] == f"bytes={DROP_AFTER}-"  # asked to resume, got 200
-    assert dest.read_bytes() == server.files["/data/file.bin"]
+    fetch()
+    assert server.gets()[1]["range"] == f"bytes={DROP_AFTER}-"  # asked to resume, got 200
+    assert dest.read_bytes() == server.files[NAME]
 
 
-def test_stale_part_with_range_ignored(server, paths):
+def test_stale_part_with_range_ignored(fetch, server, paths):
     dest, _ = paths
-    dest.parent.mkdir(parents=True)
-    dest.with_name("file.bin.part").write_bytes(b"x" * 1000)
+    leave_staging(paths, b"x" * 1000)
     server.mode = "ignore_range"
-    fetch(server, paths)
-    assert dest.read_bytes() == server.files["/data/file.bin"]
+    fetch()
+    assert dest.read_bytes() == server.files[NAME]
 
 
-def test_complete_part_gets_416_and_restarts(server, paths):
-    # A crash between the last byte and the rename leaves a complete .part: Range is then
-    # unsatisfiable (416) and the downloader starts again.
+def test_complete_leftover_is_not_trusted(fetch, server, paths):
+    # A crash between the last byte and the rename leaves a complete file in staging; the
+    # next run downloads again from byte 0 rather than use bytes nobody checked.
     dest, _ = paths
-    dest.parent.mkdir(parents=True)
-    dest.with_name("file.bin.part").write_bytes(server.files["/data/file.bin"])
-    fetch(server, paths)
-    assert [r["range"] for r in server.requests] == [f"bytes={SIZE}-", None]
-    assert dest.read_bytes() == server.files["/data/file.bin"]
+    leave_staging(paths, server.files[NAME])
+    fetch()
+    assert [r["range"] for r in server.gets()] == [None]
+    assert dest.read_bytes() == server.files[NAME]
+
+
+def test_endpoint_that_is_not_a_hub(server, paths):
+    server.commit = None  # no X-Repo-Commit header
+    with pytest.raises(dl.DownloadError, match="not a Hugging Face Hub endpoint"):
+        get("hub", server.endpoint, *paths)
+    assert_no_final_file(paths)
 
 
 # ---- offline --------------------------------------------------------------------------------
@@ -332,14 +288,20 @@ def closed_port() -> int:
         return sock.getsockname()[1]
 
 
-@pytest.mark.parametrize("url", [f"http://127.0.0.1:{closed_port()}/robomimic/lift.hdf5",
-                                 "http://nonexistent.invalid/robomimic/lift.hdf5"])
-def test_offline_fails_with_hint(tmp_path, url):
+@pytest.mark.parametrize("endpoint", [f"http://127.0.0.1:{closed_port()}", "http://nonexistent.invalid"])
+def test_offline_fails_with_hint(tmp_path, kind, endpoint):
     dest = tmp_path / "lift.hdf5"
     with pytest.raises(dl.OfflineError) as info:
-        dl.download(url, dest, lock_path=tmp_path / "lock.json", retries=5, retry_wait_s=10.0)
+        get(kind, endpoint, dest, tmp_path / "lock.json", retries=5, retry_wait_s=10.0)
     message = str(info.value)
-    assert url in message
+    assert requested_url(kind, endpoint) in message
     assert "demos: {source: scripted}" in message and "config.yaml" in message
     assert "--config demos='{source: scripted}'" in message
     assert not dest.exists()
+
+
+def test_hf_hub_offline_is_offline(server, paths, kind, monkeypatch):
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
+    with pytest.raises(dl.OfflineError, match="HF_HUB_OFFLINE"):
+        get(kind, server.endpoint, *paths, retries=5, retry_wait_s=10.0)
+    assert server.requests == []

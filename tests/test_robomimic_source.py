@@ -1,5 +1,8 @@
 """Robomimic source: a small Robomimic-layout file served from 127.0.0.1, fetched and imported.
 
+The server (``loopback_hub``) answers like the Hugging Face Hub for the v1.5 file and like a
+plain file server for the v1.4.1 one.
+
 The served files are written with robomimic_io.write_demos. The v1.4.1 one carries a
 robosuite 1.4 part-controller config and demos numbered from 1, as released files can; the
 import must convert the controller, renumber the demos and record where the file came from.
@@ -7,16 +10,14 @@ import must convert the controller, renumber the demos and record where the file
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import http.server
 import json
-import threading
 
 import h5py
 import numpy as np
 import pytest
 
+from loopback_hub import COMMIT, Server, hub_env
 from tsdcore import robomimic_io
 from tsdpipe import download
 from tsdpipe.sources import robomimic as rm
@@ -68,14 +69,13 @@ def number_demos_from_one(path) -> None:
 
 
 @pytest.fixture(autouse=True)
-def no_proxy(monkeypatch):
-    for name in ("http_proxy", "HTTP_PROXY", "all_proxy", "ALL_PROXY"):
-        monkeypatch.delenv(name, raising=False)
+def hub(monkeypatch, tmp_path):
+    hub_env(monkeypatch, tmp_path)
 
 
 @pytest.fixture
 def mirror(tmp_path):
-    """A static file server on 127.0.0.1 with a v1.4.1 and a v1.5 lift PH file."""
+    """A server on 127.0.0.1 with a v1.4.1 (plain) and a v1.5 (Hub) lift PH file."""
     root = tmp_path / "mirror"
     legacy = root / "rt_benchmark" / "lift" / "ph" / "low_dim_v141.hdf5"
     robomimic_io.write_demos(legacy, make_demos(3), robomimic_env_args(LEGACY_CONTROLLER, "1.4.1"),
@@ -83,27 +83,24 @@ def mirror(tmp_path):
     number_demos_from_one(legacy)
     current = root / "v1.5" / "lift" / "ph" / "low_dim_v15.hdf5"
     robomimic_io.write_demos(current, make_demos(2), robomimic_env_args(COMPOSITE_CONTROLLER, "1.5.1"))
-
-    class QuietHandler(http.server.SimpleHTTPRequestHandler):
-        def log_message(self, *args):
-            pass
-
-    server = http.server.ThreadingHTTPServer(
-        ("127.0.0.1", 0), functools.partial(QuietHandler, directory=str(root)))
-    threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
-    server.root = root
-    server.base = f"http://127.0.0.1:{server.server_address[1]}"
-    yield server
-    server.shutdown()
-    server.server_close()
+    with Server() as server:
+        for path in (legacy, current):
+            server.files[path.relative_to(root).as_posix()] = path.read_bytes()
+        server.root = root
+        server.base = server.endpoint
+        yield server
 
 
 def test_official_urls():
     assert rm.dataset_url("square", "v1.5") == (
-        "https://huggingface.co/datasets/robomimic/robomimic_datasets/resolve/main/v1.5/square/ph/low_dim_v15.hdf5")
+        f"https://huggingface.co/datasets/robomimic/robomimic_datasets/resolve/{rm.HF_REVISION}/v1.5/square/ph/"
+        "low_dim_v15.hdf5")
+    assert len(rm.HF_REVISION) == 40, "the v1.5 revision is pinned to a commit"
     assert rm.dataset_url("tool_hang", "v1.4.1") == (
         "http://downloads.cs.stanford.edu/downloads/rt_benchmark/tool_hang/ph/low_dim_v141.hdf5")
-    assert rm.dataset_url("can", "v1.5", base_url="http://127.0.0.1:9/m/") == "http://127.0.0.1:9/m/can/ph/low_dim_v15.hdf5"
+    assert rm.dataset_url("can", "v1.5", base_url="http://127.0.0.1:9/m/") == (
+        f"http://127.0.0.1:9/m/datasets/robomimic/robomimic_datasets/resolve/{rm.HF_REVISION}/v1.5/can/ph/low_dim_v15.hdf5")
+    assert rm.dataset_url("can", "v1.4.1", base_url="http://127.0.0.1:9/m/") == "http://127.0.0.1:9/m/can/ph/low_dim_v141.hdf5"
     with pytest.raises(ValueError, match="no PH dataset for task 'stack'"):
         rm.dataset_url("stack")
     with pytest.raises(ValueError, match="unknown Robomimic dataset version 'v0.1'"):
@@ -149,17 +146,20 @@ def test_fetch_and_import_v141(mirror, tmp_path):
 
 def test_fetch_and_import_v15_keeps_controller(mirror, tmp_path, recwarn):
     data_dir = tmp_path / "robomimic"
-    raw = rm.fetch_robomimic("lift", data_dir=data_dir, base_url=f"{mirror.base}/v1.5", progress=False)
+    raw = rm.fetch_robomimic("lift", data_dir=data_dir, base_url=mirror.base, progress=False)
     dest = tmp_path / "demos.hdf5"
     info = rm.import_robomimic(raw, dest, "lift")
     assert not [w for w in recwarn if issubclass(w.category, rm.LegacyObservationWarning)]
     assert robomimic_io.read_env_args(dest)["env_kwargs"]["controller_configs"] == COMPOSITE_CONTROLLER
     assert info["source_version"] == "v1.5" and not info["controller_converted"]
+    # The revision resolved to the server's commit, which the lock file (and provenance) names.
+    assert info["source_url"] == (f"{mirror.base}/datasets/robomimic/robomimic_datasets/resolve/{COMMIT}/"
+                                  "v1.5/lift/ph/low_dim_v15.hdf5")
     assert validate_demo_file(dest)["num_demos"] == 2
 
 
 def test_import_rejects_wrong_task_and_writes_nothing(mirror, tmp_path):
-    raw = rm.fetch_robomimic("lift", data_dir=tmp_path / "robomimic", base_url=f"{mirror.base}/v1.5", progress=False)
+    raw = rm.fetch_robomimic("lift", data_dir=tmp_path / "robomimic", base_url=mirror.base, progress=False)
     dest = tmp_path / "demos.hdf5"
     with pytest.raises(DemoFileError, match="expected task 'can'"):
         rm.import_robomimic(raw, dest, "can")
@@ -168,11 +168,11 @@ def test_import_rejects_wrong_task_and_writes_nothing(mirror, tmp_path):
 
 def test_tampered_download_is_caught_by_fetch_and_import(mirror, tmp_path):
     data_dir = tmp_path / "robomimic"
-    raw = rm.fetch_robomimic("lift", data_dir=data_dir, base_url=f"{mirror.base}/v1.5", progress=False)
+    raw = rm.fetch_robomimic("lift", data_dir=data_dir, base_url=mirror.base, progress=False)
     with h5py.File(raw, "r+") as f:
         f["data/demo_0/actions"][0, 0] = 0.123  # still a valid file, but not the locked one
     with pytest.raises(download.IntegrityError, match="sha256 mismatch"):
-        rm.fetch_robomimic("lift", data_dir=data_dir, base_url=f"{mirror.base}/v1.5")
+        rm.fetch_robomimic("lift", data_dir=data_dir, base_url=mirror.base)
     with pytest.raises(download.IntegrityError, match="sha256 mismatch"):
         rm.import_robomimic(raw, tmp_path / "demos.hdf5", "lift")
     assert not (tmp_path / "demos.hdf5").exists()
@@ -180,12 +180,12 @@ def test_tampered_download_is_caught_by_fetch_and_import(mirror, tmp_path):
 
 def test_missing_task_on_mirror_is_404(mirror, tmp_path):
     with pytest.raises(download.DownloadError, match="HTTP 404"):
-        rm.fetch_robomimic("can", data_dir=tmp_path, base_url=f"{mirror.base}/v1.5", progress=False)
+        rm.fetch_robomimic("can", data_dir=tmp_path, base_url=mirror.base, progress=False)
 
 
 def test_fetch_offline_names_url_and_scripted_source(tmp_path):
     with pytest.raises(download.OfflineError) as info:
-        rm.fetch_robomimic("lift", data_dir=tmp_path, base_url="http://nonexistent.invalid/v1.5")
+        rm.fetch_robomimic("lift", data_dir=tmp_path, base_url="http://nonexistent.invalid")
     message = str(info.value)
-    assert "http://nonexistent.invalid/v1.5/lift/ph/low_dim_v15.hdf5" in message
+    assert rm.dataset_url("lift", base_url="http://nonexistent.invalid") in message
     assert "demos: {source: scripted}" in message

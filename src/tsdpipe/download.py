@@ -1,57 +1,64 @@
-"""Resumable, atomic, verified HTTP(S) downloads with the standard library only.
+"""Verified downloads: Hugging Face Hub files with ``huggingface_hub``, other files over HTTP(S).
 
-Guarantees of :func:`download`:
+:func:`hub_download` fetches one file of a Hub repo at a given revision with
+``huggingface_hub.hf_hub_download``; :func:`download` fetches a plain URL with huggingface_hub's
+HTTP client (``http_get``). Both keep these guarantees on top:
 
-* **Atomic** -- bytes go to ``<dest>.part``; the final path only ever holds a complete,
-  verified file (``os.replace`` after the checks).
-* **Resumable** -- an existing ``.part`` is continued with an HTTP ``Range`` request; a server
-  that ignores ``Range`` (answers ``200`` with the whole body) is detected and the transfer
-  restarts from byte 0. A connection dropped mid-body is retried, resuming where it stopped.
 * **Verified** -- size and sha256 of every file are written to a JSON lock file on its first
   download and checked on every later use. A file at the final path that no longer matches
   its lock entry is an :class:`IntegrityError` (file, expected and actual hash); it is never
   silently replaced -- pass ``force=True`` to download it again (the new bytes must then match
   the lock, or the lock entry must be deleted by hand to accept a changed upstream file).
-* **Non-interactive, fast offline failure** -- nothing reads stdin; DNS failures, refused
-  connections and connect timeouts (``connect_timeout_s``, short) are not retried and raise
-  :class:`OfflineError`, which names the URL and how to switch the pipeline to its offline
-  demonstration source.
+* **Atomic** -- bytes land in a staging folder next to the final path (``.<name>.download``),
+  so the final path only ever holds a complete file that matched the lock (``os.replace``
+  after the check).
+* **Resumed within a run** -- huggingface_hub continues a body cut off or stalled mid-transfer
+  with an HTTP ``Range`` request from its last whole chunk (10 MiB) and starts again from
+  byte 0 when the server ignores ``Range`` (files the Hub stores with Xet go through
+  ``hf_xet``, which retries by itself). Further failures are retried ``retries`` times from
+  the start; huggingface_hub keeps no partial file between attempts or runs.
+* **Non-interactive, fast offline failure** -- each attempt starts with one metadata request
+  (HEAD) that huggingface_hub does not retry; DNS failures, refused connections, connect
+  timeouts and ``HF_HUB_OFFLINE=1`` raise :class:`OfflineError` at once, which names the URL
+  and how to switch the pipeline to its offline demonstration source.
+
+Timeouts: ``connect_timeout_s`` bounds the metadata requests; a body read that stalls is
+bounded by huggingface_hub's ``HF_HUB_DOWNLOAD_TIMEOUT`` (environment variable, seconds,
+default 10). No token is sent (``token=False``): the files are public.
 
 Lock file layout (JSON)::
 
     {"version": 1,
      "files": {"<key>": {"url": "...", "size": <bytes>, "sha256": "<hex>"}}}
 
-``<key>`` is the destination path relative to the lock file's folder (posix separators).
+``<key>`` is the destination path relative to the lock file's folder (posix separators);
+``url`` of a Hub file names the commit it was downloaded from.
 """
 
 from __future__ import annotations
 
 import contextlib
-import errno
 import fcntl
-import http.client
 import json
 import logging
 import os
-import re
-import socket
+import shutil
 import time
-import urllib.error
-import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
+import httpx2
+from huggingface_hub import get_hf_file_metadata, hf_hub_download, hf_hub_url
+from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError, OfflineModeIsEnabled
+from huggingface_hub.file_download import http_get
 from tqdm import tqdm
 
 from tsdcore.integrity import sha256_of
 
 log = logging.getLogger(__name__)
 
-CHUNK_BYTES = 1 << 20
 LOCK_FORMAT_VERSION = 1
-USER_AGENT = "tsdpipe-download/1 (+python urllib)"
 OFFLINE_HINT = (
     "To run without network access, use the offline scripted demonstrations: set "
     "`demos: {source: scripted}` in config.yaml (or pass "
@@ -59,6 +66,8 @@ OFFLINE_HINT = (
 )
 # HTTP statuses worth another try: the server or a proxy is momentarily unable to answer.
 RETRYABLE_STATUS = {408, 425, 429, 500, 502, 503, 504}
+# Failures that mean "cannot reach the host": not retried.
+UNREACHABLE = (httpx2.ConnectError, httpx2.ConnectTimeout, httpx2.ProxyError, OfflineModeIsEnabled)
 
 
 class DownloadError(RuntimeError):
@@ -71,20 +80,6 @@ class OfflineError(DownloadError):
 
 class IntegrityError(DownloadError):
     """A file's size or sha256 differs from what the lock file (or caller) expects."""
-
-
-class _Interrupted(Exception):
-    """The body stopped before its announced end; the ``.part`` file holds what arrived."""
-
-    def __init__(self, received: int, expected: int | None, cause: str):
-        super().__init__(cause)
-        self.received = received
-        self.expected = expected
-        self.cause = cause
-
-
-class _Retryable(Exception):
-    """A failure (5xx, reset before the body) that another attempt may not see."""
 
 
 # --------------------------------------------------------------------------------------
@@ -191,201 +186,68 @@ def verify_file(path: str | Path, entry: LockEntry, *, lock_path: str | Path | N
 
 
 # --------------------------------------------------------------------------------------
-# HTTP with separate connect and read timeouts
+# Fetching
 # --------------------------------------------------------------------------------------
 
 
-def _with_read_timeout(base: type, read_timeout_s: float) -> type:
-    """A connection class that connects under the request timeout, then reads under another.
+def _bar_class(progress: bool | None) -> type[tqdm] | None:
+    """tqdm class for huggingface_hub; None keeps its own bar (shown only on a terminal)."""
+    if progress is None:
+        return None
 
-    The connect timeout is short so that an unreachable host fails fast; reads may stall
-    longer on a slow link without being mistaken for "offline".
-    """
+    class Bar(tqdm):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, disable=not progress, **kwargs)
 
-    class Connection(base):  # type: ignore[misc, valid-type]
-        def connect(self) -> None:
-            super().connect()
-            self.sock.settimeout(read_timeout_s)
-
-    return Connection
+    return Bar
 
 
-class _HTTPHandler(urllib.request.HTTPHandler):
-    def __init__(self, read_timeout_s: float):
-        super().__init__()
-        self._connection = _with_read_timeout(http.client.HTTPConnection, read_timeout_s)
-
-    def http_open(self, req):
-        return self.do_open(self._connection, req)
-
-
-class _HTTPSHandler(urllib.request.HTTPSHandler):
-    def __init__(self, read_timeout_s: float):
-        super().__init__()
-        self._connection = _with_read_timeout(http.client.HTTPSConnection, read_timeout_s)
-
-    def https_open(self, req):
-        return self.do_open(self._connection, req, context=getattr(self, "_context", None))
-
-
-def _is_offline(reason: object) -> bool:
-    """True for failures that mean "cannot reach the host" (not worth retrying)."""
-    if isinstance(reason, (socket.gaierror, ConnectionRefusedError, socket.timeout, TimeoutError)):
-        return True
-    return isinstance(reason, OSError) and reason.errno in (
-        errno.ENETUNREACH,
-        errno.EHOSTUNREACH,
-        errno.ENETDOWN,
-        errno.EADDRNOTAVAIL,
-    )
+def _failure(url: str, exc: Exception) -> str:
+    """Why an attempt on ``url`` failed, when another may succeed; our error otherwise."""
+    if isinstance(exc, LocalEntryNotFoundError) and exc.__cause__ is not None:
+        exc = exc.__cause__  # hf_hub_download's own metadata request failed
+    if isinstance(exc, UNREACHABLE):
+        raise OfflineError(f"cannot reach {url}: {exc}. {OFFLINE_HINT}") from None
+    if isinstance(exc, HfHubHTTPError):
+        status = exc.response.status_code
+        if status in RETRYABLE_STATUS:
+            return f"HTTP {status}"
+        hint = " (not found: check the URL, task, dataset version and revision)" if status == 404 else ""
+        raise DownloadError(f"download of {url} failed: HTTP {status}{hint}") from None
+    if isinstance(exc, OSError) and exc.errno is not None:
+        raise exc  # a local error (full disk, permissions), not a network one
+    return f"{type(exc).__name__}: {exc}"
 
 
-def _open(url: str, offset: int, connect_timeout_s: float, read_timeout_s: float):
-    """Send the GET (with ``Range`` from ``offset``); the response, or a classified error."""
-    headers = {"User-Agent": USER_AGENT, "Accept-Encoding": "identity"}
-    if offset:
-        headers["Range"] = f"bytes={offset}-"
-    opener = urllib.request.build_opener(_HTTPHandler(read_timeout_s), _HTTPSHandler(read_timeout_s))
-    try:
-        return opener.open(urllib.request.Request(url, headers=headers), timeout=connect_timeout_s)
-    except urllib.error.HTTPError as exc:
-        exc.close()
-        if exc.code == 416 and offset:
-            raise  # the caller restarts from byte 0
-        if exc.code in RETRYABLE_STATUS:
-            raise _Retryable(f"HTTP {exc.code} {exc.reason}") from None
-        hint = " (not found: check the URL, task and dataset version)" if exc.code == 404 else ""
-        raise DownloadError(f"download of {url} failed: HTTP {exc.code} {exc.reason}{hint}") from None
-    except urllib.error.URLError as exc:
-        if _is_offline(exc.reason):
-            raise OfflineError(f"cannot reach {url}: {exc.reason}. {OFFLINE_HINT}") from None
-        raise _Retryable(str(exc.reason)) from None
-    except (http.client.HTTPException, ConnectionError, socket.timeout) as exc:
-        # The server accepted the connection but dropped or garbled the status line.
-        raise _Retryable(f"{type(exc).__name__}: {exc}") from None
-
-
-_CONTENT_RANGE = re.compile(r"bytes (\d+)-(\d+)/(\d+|\*)")
-
-
-def _body_span(response, offset: int) -> tuple[int, int | None]:
-    """``(start, total)`` of the body: where its first byte goes and the full file size."""
-    length = response.headers.get("Content-Length")
-    length = int(length) if length is not None and length.isdigit() else None
-    if response.status == 206:
-        match = _CONTENT_RANGE.match(response.headers.get("Content-Range", ""))
-        if match is None or int(match.group(1)) != offset:
-            raise _Retryable(f"unexpected Content-Range {response.headers.get('Content-Range')!r}")
-        total = None if match.group(3) == "*" else int(match.group(3))
-        return offset, total if total is not None else (offset + length if length is not None else None)
-    # 200: the whole file, whether or not we asked for a range (servers may ignore Range).
-    return 0, length
-
-
-def _transfer(url: str, part: Path, *, connect_timeout_s: float, read_timeout_s: float, progress: bool | None) -> int:
-    """One GET into ``part`` (continuing it when possible); the file size on success."""
-    offset = part.stat().st_size if part.exists() else 0
-    try:
-        response = _open(url, offset, connect_timeout_s, read_timeout_s)
-    except urllib.error.HTTPError:  # 416: our .part is at or past the end; start again
-        part.unlink()
-        offset = 0
-        response = _open(url, 0, connect_timeout_s, read_timeout_s)
-    with response:
-        start, total = _body_span(response, offset)
-        if start != offset:
-            log.info("%s ignored the Range request; restarting from byte 0", url)
-        received = start
-        with open(part, "r+b" if part.exists() else "wb") as out, tqdm(
-            total=total, initial=start, unit="B", unit_scale=True, unit_divisor=1024,
-            desc=part.name.removesuffix(".part"), disable=None if progress is None else not progress,
-        ) as bar:
-            out.seek(start)
-            out.truncate()
-            while True:
-                try:
-                    # read1: at most one socket read, so bytes that arrived before a drop or a
-                    # stall are written (and resumed from), not lost in a half-filled buffer.
-                    chunk = response.read1(CHUNK_BYTES)
-                except (http.client.HTTPException, OSError) as exc:  # reset, timeout, TLS
-                    raise _Interrupted(received, total, f"{type(exc).__name__}: {exc}") from None
-                if not chunk:
-                    break
-                out.write(chunk)  # outside the try: a full disk is not a network hiccup
-                received += len(chunk)
-                bar.update(len(chunk))
-    if total is not None and received < total:
-        raise _Interrupted(received, total, "connection closed before Content-Length was reached")
-    if total is not None and received > total:
-        raise DownloadError(f"download of {url}: received {received} bytes, more than the {total} announced")
-    return received
-
-
-def _fetch_part(url: str, part: Path, *, retries: int, retry_wait_s: float, **transfer) -> int:
-    """Fill ``part`` with the whole body, resuming after interruptions; its size in bytes."""
+def _attempts(url: str, fetch: Callable[[], tuple[Path, str]], *, retries: int, retry_wait_s: float):
+    """``fetch()``, tried up to ``retries + 1`` times; huggingface_hub's errors become ours."""
     failures: list[str] = []
     for attempt in range(retries + 1):
         if attempt:
             time.sleep(retry_wait_s * attempt)
         try:
-            return _transfer(url, part, **transfer)
-        except _Interrupted as exc:
-            expected = "unknown" if exc.expected is None else str(exc.expected)
-            failures.append(f"received {exc.received} of {expected} bytes ({exc.cause})")
-            log.warning("download of %s interrupted, %s; resuming", url, failures[-1])
-        except _Retryable as exc:
-            failures.append(str(exc))
-            log.warning("download of %s failed (%s); retrying", url, exc)
+            return fetch()
+        except (httpx2.HTTPError, OSError) as exc:  # HfHubHTTPError is both
+            failures.append(_failure(url, exc))
+            log.warning("download of %s failed (%s); retrying", url, failures[-1])
     raise DownloadError(
         f"download of {url} failed after {retries + 1} attempts; last: {failures[-1]}. The body was "
-        f"truncated or the connection kept failing; the partial data is kept in {part} and the "
-        "next run resumes it."
+        "truncated or the connection kept failing; the next run starts the download again."
     )
 
 
-# --------------------------------------------------------------------------------------
-# Public entry point
-# --------------------------------------------------------------------------------------
+def _head(url: str, timeout: float):
+    """Metadata of ``url`` from one HEAD request, which huggingface_hub does not retry."""
+    return get_hf_file_metadata(url, token=False, timeout=timeout, retry_on_errors=False)
 
 
-def download(
-    url: str,
-    dest: str | Path,
-    *,
-    lock_path: str | Path,
-    force: bool = False,
-    connect_timeout_s: float = 5.0,
-    read_timeout_s: float = 60.0,
-    retries: int = 3,
-    retry_wait_s: float = 1.0,
-    progress: bool | None = None,
-) -> Path:
-    """Download ``url`` to ``dest`` once, verify it against the lock file on every call.
+def _locked_download(url: str, dest: Path, lock_path: Path, force: bool,
+                     fetch: Callable[[Path], tuple[Path, str]]) -> Path:
+    """Verify ``dest`` against its lock entry, or fetch it into a staging folder and check it.
 
-    Parameters
-    ----------
-    url : http(s) source.
-    dest : final path; it only ever holds a complete file that matches the lock.
-    lock_path : JSON lock file recording url, size and sha256 of each download.
-    force : download again even if ``dest`` exists (e.g. after an :class:`IntegrityError`);
-        the new bytes must still match an existing lock entry.
-    connect_timeout_s : seconds to establish the connection (short: fail fast offline).
-    read_timeout_s : seconds a read may stall before the transfer counts as interrupted.
-    retries : further attempts after an interrupted transfer or a 5xx answer; each resumes.
-    retry_wait_s : back-off, seconds times the attempt number.
-    progress : tqdm bar on stderr; None shows it only on a terminal.
-
-    Returns
-    -------
-    Path of the verified file.
-
-    Raises
-    ------
-    OfflineError : the host cannot be reached (message says how to work offline).
-    IntegrityError : size or sha256 differs from the lock entry.
-    DownloadError : HTTP errors (404, ...), bodies still truncated after ``retries``.
+    ``fetch(staging)`` returns the complete file it wrote under ``staging`` and the URL to
+    record; the file is moved to ``dest`` only once it matches the lock entry (if any).
     """
-    dest, lock_path = Path(dest), Path(lock_path)
     key = lock_key(dest, lock_path)
     entry = read_lock_entry(lock_path, key)
     if dest.exists() and not force:
@@ -397,23 +259,121 @@ def download(
             write_lock_entry(lock_path, key, LockEntry(url, dest.stat().st_size, sha256_of(dest)))
         return dest
 
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    part = dest.with_name(dest.name + ".part")
-    if entry is not None and part.exists() and part.stat().st_size > entry.size:
-        part.unlink()  # longer than the locked file: cannot be a prefix of it
-    size = _fetch_part(
-        url, part, retries=retries, retry_wait_s=retry_wait_s,
-        connect_timeout_s=connect_timeout_s, read_timeout_s=read_timeout_s, progress=progress,
-    )
-    actual = sha256_of(part)
-    if entry is not None and (actual != entry.sha256 or size != entry.size):
-        part.unlink()  # corrupted: resuming from these bytes would only repeat the error
-        raise IntegrityError(
-            f"download of {url} to {dest} is corrupted: sha256 expected {entry.sha256} "
-            f"({entry.size} bytes, lock file {lock_path}), actual {actual} ({size} bytes). If the "
-            f"upstream file changed on purpose, delete its entry {key!r} from the lock file."
-        )
-    os.replace(part, dest)
+    staging = dest.with_name(f".{dest.name}.download")
+    shutil.rmtree(staging, ignore_errors=True)  # an interrupted run's leftovers are never used
+    staging.mkdir(parents=True)
+    try:
+        fetched, source = fetch(staging)
+        size, actual = fetched.stat().st_size, sha256_of(fetched)
+        if entry is not None and (actual != entry.sha256 or size != entry.size):
+            raise IntegrityError(
+                f"download of {source} to {dest} is corrupted: sha256 expected {entry.sha256} "
+                f"({entry.size} bytes, lock file {lock_path}), actual {actual} ({size} bytes). If the "
+                f"upstream file changed on purpose, delete its entry {key!r} from the lock file."
+            )
+        os.replace(fetched, dest)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     if entry is None:
-        write_lock_entry(lock_path, key, LockEntry(url, size, actual))
+        write_lock_entry(lock_path, key, LockEntry(source, size, actual))
     return dest
+
+
+# --------------------------------------------------------------------------------------
+# Public entry points
+# --------------------------------------------------------------------------------------
+
+
+def hub_download(
+    repo_id: str,
+    filename: str,
+    dest: str | Path,
+    *,
+    lock_path: str | Path,
+    revision: str,
+    repo_type: str = "dataset",
+    endpoint: str | None = None,
+    force: bool = False,
+    connect_timeout_s: float = 10.0,
+    retries: int = 3,
+    retry_wait_s: float = 1.0,
+    progress: bool | None = None,
+) -> Path:
+    """Download one file of a Hugging Face Hub repo to ``dest`` once; verify it on every call.
+
+    Each attempt resolves ``revision`` to a commit with one HEAD request, then calls
+    ``huggingface_hub.hf_hub_download`` at that commit into the staging folder (``local_dir``;
+    huggingface_hub copies the file from its own cache, ``HF_HOME``, when it is there).
+
+    Parameters
+    ----------
+    repo_id : Hub repo, ``owner/name``.
+    filename : path of the file inside the repo.
+    dest : final path; it only ever holds a complete file that matches the lock.
+    lock_path : JSON lock file recording url, size and sha256 of each download.
+    revision : commit sha (pinned) or branch/tag name (resolved on each download, so only the
+        lock file's sha256 pins the content).
+    repo_type : ``dataset``, ``model`` or ``space``.
+    endpoint : Hub endpoint (a mirror, a test server); None: ``HF_ENDPOINT`` or huggingface.co.
+    force : download again even if ``dest`` exists (e.g. after an :class:`IntegrityError`);
+        the new bytes must still match an existing lock entry.
+    connect_timeout_s : seconds the metadata requests may take (short: fail fast offline).
+    retries : further attempts after a failed transfer or a 5xx answer; each starts afresh.
+    retry_wait_s : back-off, seconds times the attempt number.
+    progress : tqdm bar on stderr; None shows it only on a terminal.
+
+    Returns
+    -------
+    Path of the verified file.
+
+    Raises
+    ------
+    OfflineError : the endpoint cannot be reached (message says how to work offline).
+    IntegrityError : size or sha256 differs from the lock entry.
+    DownloadError : HTTP errors (404, ...), an endpoint that is not a Hub, transfers still
+        failing after ``retries``.
+    """
+    endpoint = endpoint.rstrip("/") if endpoint else None
+    url = hf_hub_url(repo_id, filename, repo_type=repo_type, revision=revision, endpoint=endpoint)
+
+    def fetch(staging: Path) -> tuple[Path, str]:
+        commit = _head(url, connect_timeout_s).commit_hash
+        if commit is None:
+            raise DownloadError(f"{url} answered without an X-Repo-Commit header: {endpoint} is not a "
+                                "Hugging Face Hub endpoint")
+        path = hf_hub_download(
+            repo_id, filename, repo_type=repo_type, revision=commit, endpoint=endpoint,
+            local_dir=staging, token=False, etag_timeout=connect_timeout_s, tqdm_class=_bar_class(progress),
+        )
+        return Path(path), hf_hub_url(repo_id, filename, repo_type=repo_type, revision=commit, endpoint=endpoint)
+
+    return _locked_download(url, Path(dest), Path(lock_path), force, lambda staging: _attempts(
+        url, lambda: fetch(staging), retries=retries, retry_wait_s=retry_wait_s))
+
+
+def download(
+    url: str,
+    dest: str | Path,
+    *,
+    lock_path: str | Path,
+    force: bool = False,
+    connect_timeout_s: float = 10.0,
+    retries: int = 3,
+    retry_wait_s: float = 1.0,
+    progress: bool | None = None,
+) -> Path:
+    """Download a plain http(s) ``url`` to ``dest`` once; verify it on every call.
+
+    Same guarantees, parameters and errors as :func:`hub_download`, for a file outside the Hub.
+    """
+    dest = Path(dest)
+
+    def fetch(staging: Path) -> tuple[Path, str]:
+        size = _head(url, connect_timeout_s).size
+        part = staging / dest.name
+        with open(part, "wb") as out:
+            http_get(url, out, expected_size=size, displayed_filename=dest.name, tqdm_class=_bar_class(progress))
+        return part, url
+
+    return _locked_download(url, dest, Path(lock_path), force, lambda staging: _attempts(
+        url, lambda: fetch(staging), retries=retries, retry_wait_s=retry_wait_s))

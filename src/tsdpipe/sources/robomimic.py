@@ -4,8 +4,8 @@ Versions
 --------
 ``v1.5`` (default)
     Regenerated for robosuite 1.5, the simulator this pipeline runs. Hosted in the Hugging Face
-    dataset repo ``robomimic/robomimic_datasets``:
-    ``https://huggingface.co/datasets/robomimic/robomimic_datasets/resolve/main/v1.5/{task}/ph/low_dim_v15.hdf5``.
+    dataset repo ``robomimic/robomimic_datasets`` as ``v1.5/{task}/ph/low_dim_v15.hdf5``, fetched
+    with ``huggingface_hub`` at the commit :data:`HF_REVISION`.
 ``v1.4.1``
     The robosuite 1.4 release:
     ``http://downloads.cs.stanford.edu/downloads/rt_benchmark/{task}/ph/low_dim_v141.hdf5``.
@@ -26,7 +26,8 @@ pipeline's task ids, see :data:`tsdcore.sim.TASKS`).
 
 Files land in ``{data_dir}/{version}/{task}/ph/<file>``; their sizes and sha256 are recorded in
 ``{data_dir}/downloads.lock.json`` on first download and checked on every later use
-(:mod:`tsdpipe.download`).
+(:mod:`tsdpipe.download`). That sha256 is what pins a file's content; :data:`HF_REVISION` pins
+where v1.5 files are fetched from.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from huggingface_hub import hf_hub_url
 
 from tsdcore import integrity, robomimic_io, sim
 from tsdpipe import download
@@ -54,6 +56,13 @@ class LegacyObservationWarning(UserWarning):
     """Demos whose observations follow robosuite 1.4, not the robosuite 1.5 used for rollouts."""
 
 
+# Commit of robomimic/robomimic_datasets that v1.5 files are fetched from (the one public
+# scripts pin for these files; not re-checked against the Hub here). Set it to another commit
+# sha to move, and delete the files' lock entries, whose sha256 is the real pin of the content.
+# A branch name ("main") works too but pins nothing.
+HF_REVISION = "74fa018461f479cd9fd15b924a16103012096203"
+
+
 @dataclass(frozen=True)
 class DatasetVersion:
     """One release of the Robomimic datasets.
@@ -61,30 +70,23 @@ class DatasetVersion:
     Attributes
     ----------
     name : version id (``v1.5``).
-    base_url : URL prefix of ``{task}/ph/{file_name}``.
     file_name : low-dim file name inside each task's ``ph`` folder.
     obs_convention : simulator whose observation conventions the file follows.
+    hf_repo : Hugging Face dataset repo holding ``{name}/{task}/ph/{file_name}``; or None.
+    base_url : URL prefix of ``{task}/ph/{file_name}`` for a version outside the Hub; or None.
     """
 
     name: str
-    base_url: str
     file_name: str
     obs_convention: str
+    hf_repo: str | None = None
+    base_url: str | None = None
 
 
 VERSIONS: dict[str, DatasetVersion] = {
-    "v1.5": DatasetVersion(
-        "v1.5",
-        "https://huggingface.co/datasets/robomimic/robomimic_datasets/resolve/main/v1.5",
-        "low_dim_v15.hdf5",
-        "robosuite-1.5",
-    ),
-    "v1.4.1": DatasetVersion(
-        "v1.4.1",
-        "http://downloads.cs.stanford.edu/downloads/rt_benchmark",
-        "low_dim_v141.hdf5",
-        "robosuite-1.4",
-    ),
+    "v1.5": DatasetVersion("v1.5", "low_dim_v15.hdf5", "robosuite-1.5", hf_repo="robomimic/robomimic_datasets"),
+    "v1.4.1": DatasetVersion("v1.4.1", "low_dim_v141.hdf5", "robosuite-1.4",
+                             base_url="http://downloads.cs.stanford.edu/downloads/rt_benchmark"),
 }
 
 
@@ -101,14 +103,24 @@ def _check_task(task: str) -> None:
         raise ValueError(f"Robomimic has no PH dataset for task {task!r}; tasks: {list(ROBOMIMIC_TASKS)}")
 
 
+def _hub_file(task: str, spec: DatasetVersion) -> str:
+    return f"{spec.name}/{task}/ph/{spec.file_name}"
+
+
 def dataset_url(task: str, version: str = "v1.5", base_url: str | None = None) -> str:
     """Download URL of a task's PH low-dim file.
 
-    ``base_url`` replaces the official prefix of the version (a mirror, or a local test
-    server): the URL is ``{base_url}/{task}/ph/{file_name}``.
+    ``base_url`` replaces the official host of the version (a mirror, or a local test
+    server). For a Hub version (v1.5) it is the Hub endpoint, as ``HF_ENDPOINT`` would be: the
+    URL is ``{base_url}/datasets/{hf_repo}/resolve/{HF_REVISION}/{version}/{task}/ph/{file_name}``.
+    For v1.4.1 it is the URL prefix: ``{base_url}/{task}/ph/{file_name}``.
     """
     _check_task(task)
     spec = dataset_version(version)
+    if spec.hf_repo:
+        endpoint = base_url.rstrip("/") if base_url else None
+        return hf_hub_url(spec.hf_repo, _hub_file(task, spec), repo_type="dataset", revision=HF_REVISION,
+                          endpoint=endpoint)
     return f"{(base_url or spec.base_url).rstrip('/')}/{task}/ph/{spec.file_name}"
 
 
@@ -135,22 +147,26 @@ def fetch_robomimic(
     task : ``lift, can, square, tool_hang`` or ``transport``.
     version : ``v1.5`` (robosuite 1.5) or ``v1.4.1`` (robosuite 1.4).
     data_dir : root of downloads; the lock file is ``{data_dir}/downloads.lock.json``.
-    base_url : override of the version's official URL prefix (mirror, tests).
+    base_url : override of the version's official host (mirror, tests): the Hub endpoint for
+        v1.5, the URL prefix for v1.4.1 (see :func:`dataset_url`).
     force : download again even if the file is present (it must still match the lock).
     progress : tqdm bar; None shows it only on a terminal.
-    download_options : passed to :func:`tsdpipe.download.download` (timeouts, retries).
+    download_options : passed to :func:`tsdpipe.download.hub_download` (v1.5) or
+        :func:`tsdpipe.download.download` (v1.4.1): timeouts, retries.
 
     Raises
     ------
     tsdpipe.download.OfflineError : no network; the message says how to use scripted demos.
     tsdpipe.download.IntegrityError : the local file or the download differs from the lock.
     """
-    url = dataset_url(task, version, base_url)
+    spec = dataset_version(version)
     dest = dataset_path(task, version, data_dir)
-    return download.download(
-        url, dest, lock_path=Path(data_dir) / LOCK_FILE_NAME, force=force, progress=progress,
-        **download_options,
-    )
+    options = {"lock_path": Path(data_dir) / LOCK_FILE_NAME, "force": force, "progress": progress,
+               **download_options}
+    if spec.hf_repo:
+        return download.hub_download(spec.hf_repo, _hub_file(task, spec), dest, revision=HF_REVISION,
+                                     endpoint=base_url, **options)
+    return download.download(dataset_url(task, version, base_url), dest, **options)
 
 
 # --------------------------------------------------------------------------------------

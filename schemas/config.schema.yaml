@@ -59,7 +59,7 @@ properties:
             enum: [v1.5, v1.4.1]
             default: v1.5
           base_url:
-            description: Override of the download host (mirrors, tests); null = the official one of the version.
+            description: "Override of the download host (mirrors, tests): the Hugging Face Hub endpoint for v1.5 (as HF_ENDPOINT), the URL prefix of {task}/ph/<file> for v1.4.1; null = the official one of the version."
             type: [string, "null"]
             default: null
           data_dir:

@@ -95,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", required=True, choices=sorted(sim.TASKS))
     p.add_argument("--version", default="v1.5", choices=["v1.5", "v1.4.1"])
     p.add_argument("--data-dir", type=Path, default=Path("data/robomimic"))
-    p.add_argument("--base-url", default=None, help="download host override (mirror, tests)")
+    p.add_argument("--base-url", default=None,
+                   help="download host override (mirror, tests): Hub endpoint for v1.5, URL prefix for v1.4.1")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--stats", type=Path, required=True)
     p.set_defaults(run=_cmd_robomimic)

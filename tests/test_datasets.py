@@ -6,38 +6,39 @@ import numpy as np
 import pytest
 
 from tsdpipe import datasets as ds
+from tsdpipe import selection as sel
 
 
 def test_segments_and_dilate():
     mask = np.array([0, 1, 1, 0, 0, 1, 0, 0], dtype=bool)
-    assert ds.segments(mask) == [(1, 3), (5, 6)]
-    assert ds.segments(ds.dilate(mask, 1)) == [(0, 7)]
-    assert ds.segments(np.zeros(4, bool)) == []
-    assert ds.segments(np.ones(3, bool)) == [(0, 3)]
+    assert sel.segments(mask) == [(1, 3), (5, 6)]
+    assert sel.segments(sel.dilate(mask, 1)) == [(0, 7)]
+    assert sel.segments(np.zeros(4, bool)) == []
+    assert sel.segments(np.ones(3, bool)) == [(0, 3)]
 
 
 def test_subset_is_seeded_and_sized():
-    a = ds.subset_indices(200, 0.5, seed=3)
+    a = sel.subset_indices(200, 0.5, seed=3)
     assert len(a) == 100 and np.all(np.diff(a) > 0)
-    np.testing.assert_array_equal(a, ds.subset_indices(200, 0.5, seed=3))
-    assert not np.array_equal(a, ds.subset_indices(200, 0.5, seed=4))
+    np.testing.assert_array_equal(a, sel.subset_indices(200, 0.5, seed=3))
+    assert not np.array_equal(a, sel.subset_indices(200, 0.5, seed=4))
     with pytest.raises(ValueError, match="a_fraction"):
-        ds.subset_indices(10, 1.5, seed=0)
+        sel.subset_indices(10, 1.5, seed=0)
 
 
 def test_condense_keeps_salient_and_grows_outward_to_the_budget():
     salient = [np.zeros(20, bool), np.zeros(10, bool)]
     salient[0][8:10] = True
-    keep = ds.condense(salient, budget=6, seed=0, transitional="salient")
-    grown = ds.condense(salient, budget=26, seed=0, transitional="salient")
-    assert ds.segments(grown[1]) == [(2, 8)]  # a demo with nothing salient gives one central run
+    keep = sel.condense(salient, budget=6, seed=0, transitional="salient")
+    grown = sel.condense(salient, budget=26, seed=0, transitional="salient")
+    assert sel.segments(grown[1]) == [(2, 8)]  # a demo with nothing salient gives one central run
     assert sum(int(k.sum()) for k in keep) == 6
     assert keep[0][8:10].all()
     # the four transitional frames are the nearest ones: distance 1 then 2 on each side
-    assert ds.segments(keep[0]) == [(6, 12)]
+    assert sel.segments(keep[0]) == [(6, 12)]
     assert not keep[1].any()  # the demo without salient frames comes last
     with pytest.raises(ValueError, match="budget_fraction.*below the 2 salient"):
-        ds.condense(salient, budget=1, seed=0)
+        sel.condense(salient, budget=1, seed=0)
 
 
 def test_condense_keeps_every_demo_start_and_end():
@@ -45,21 +46,21 @@ def test_condense_keeps_every_demo_start_and_end():
     salient = [np.zeros(40, bool), np.zeros(30, bool), np.zeros(12, bool)]
     salient[0][30:34] = True
     salient[1][20:22] = True
-    keep = ds.condense(salient, budget=6 + 6 + 10, seed=0, transitional="salient_and_ends")  # + 6 ends + distance 1
+    keep = sel.condense(salient, budget=6 + 6 + 10, seed=0, transitional="salient_and_ends")  # + 6 ends + distance 1
     assert sum(int(k.sum()) for k in keep) == 22
     assert keep[0][30:34].all() and keep[1][20:22].all()
     assert all(k[0] and k[-1] for k in keep)  # every start and end, also of the demo without salient frames
-    assert ds.segments(keep[0]) == [(0, 2), (29, 35), (38, 40)] and ds.segments(keep[2]) == [(0, 2), (10, 12)]
-    start_only = ds.condense(salient, budget=6 + 3 + 7, seed=0, transitional="salient_and_start")
+    assert sel.segments(keep[0]) == [(0, 2), (29, 35), (38, 40)] and sel.segments(keep[2]) == [(0, 2), (10, 12)]
+    start_only = sel.condense(salient, budget=6 + 3 + 7, seed=0, transitional="salient_and_start")
     assert all(k[0] and not k[-1] for k in start_only)
-    assert ds.segments(start_only[0]) == [(0, 2), (29, 35)]
-    old = ds.condense(salient, budget=22, seed=0, transitional="salient")
+    assert sel.segments(start_only[0]) == [(0, 2), (29, 35)]
+    old = sel.condense(salient, budget=22, seed=0, transitional="salient")
     assert not any(k[0] for k in old)  # the salient-only rule: starts far from salient frames go first
-    for rule in ds.TRANSITIONAL_RULES:  # a budget of the salient count keeps nothing else
-        only_salient = ds.condense(salient, budget=6, seed=0, transitional=rule)
+    for rule in sel.TRANSITIONAL_RULES:  # a budget of the salient count keeps nothing else
+        only_salient = sel.condense(salient, budget=6, seed=0, transitional=rule)
         assert sum(int(k.sum()) for k in only_salient) == 6 and not any(k[0] for k in only_salient)
     with pytest.raises(ValueError, match="transitional"):
-        ds.condense(salient, budget=6, seed=0, transitional="middle")
+        sel.condense(salient, budget=6, seed=0, transitional="middle")
 
 
 def test_condense_with_random_transitional_chunks():
@@ -67,26 +68,26 @@ def test_condense_with_random_transitional_chunks():
     salient[0][10:16] = salient[0][50:56] = salient[1][30:36] = salient[2][70:76] = True
     salient[2][0] = True  # a 1-frame salient run: widened to min_frames, not dropped later
     budget = sum(int(m.sum()) for m in salient) + 3 + 50
-    keep = ds.condense(salient, budget, seed=2, chunk_frames=10, min_frames=4)  # the default rule
+    keep = sel.condense(salient, budget, seed=2, chunk_frames=10, min_frames=4)  # the default rule
     assert keep[2][:4].all()
     # a budget of the salient count keeps the salient frames alone (no room to widen)
-    only = ds.condense(salient, sum(int(m.sum()) for m in salient), seed=2, chunk_frames=10, min_frames=4)
+    only = sel.condense(salient, sum(int(m.sum()) for m in salient), seed=2, chunk_frames=10, min_frames=4)
     assert all(np.array_equal(k, m) for k, m in zip(only, salient))
     assert sum(int(k.sum()) for k in keep) == budget
     assert all(k[m].all() for k, m in zip(keep, salient))
     extra = [k & ~m for k, m in zip(keep, salient)]
-    assert max(e - s for m in extra for s, e in ds.segments(m)) >= 8  # chunks, not scattered frames
-    again = ds.condense(salient, budget, seed=2, transitional="random_chunks", chunk_frames=10, min_frames=4)
+    assert max(e - s for m in extra for s, e in sel.segments(m)) >= 8  # chunks, not scattered frames
+    again = sel.condense(salient, budget, seed=2, transitional="random_chunks", chunk_frames=10, min_frames=4)
     assert all(np.array_equal(a, b) for a, b in zip(keep, again))
 
 
 def test_random_chunks_hit_the_count_exactly_and_are_contiguous():
     lengths = [50, 37, 80]
-    masks = ds.random_chunks(lengths, 61, chunk_frames=8, seed=1)
+    masks = sel.random_chunks(lengths, 61, chunk_frames=8, seed=1)
     assert sum(int(m.sum()) for m in masks) == 61
-    runs = [e - s for m in masks for s, e in ds.segments(m)]
+    runs = [e - s for m in masks for s, e in sel.segments(m)]
     assert max(runs) >= 8  # chunks, not scattered frames
-    again = ds.random_chunks(lengths, 61, chunk_frames=8, seed=1)
+    again = sel.random_chunks(lengths, 61, chunk_frames=8, seed=1)
     assert all(np.array_equal(a, b) for a, b in zip(masks, again))
 
 
@@ -96,32 +97,32 @@ def test_random_baseline_matches_the_condensed_frame_count():
     precise = [rng.random(n) > 0.97 for n in lengths]
     agile = [np.zeros(n, bool) for n in lengths]
     params = ds.BuildParams(budget_fraction=0.5)
-    tsd_keep, _ = ds.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
-    rnd_keep, _ = ds.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
+    tsd_keep, _ = sel.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
+    rnd_keep, _ = sel.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
     n = sum(int(m.sum()) for m in tsd_keep)
     assert n == round(0.5 * sum(lengths)) == sum(int(m.sum()) for m in rnd_keep)
     for p, k in zip(precise, tsd_keep):
-        assert k[ds.dilate(p, params.margin)].all()
-    assert min(e - s for m in [*tsd_keep, *rnd_keep] for s, e in ds.segments(m)) >= params.min_segment_frames
+        assert k[sel.dilate(p, params.margin)].all()
+    assert min(e - s for m in [*tsd_keep, *rnd_keep] for s, e in sel.segments(m)) >= params.min_segment_frames
 
 
 def test_random_chunks_owe_no_short_run():
     for seed in range(20):
-        masks = ds.random_chunks([23, 41, 17, 64], 77, chunk_frames=10, seed=seed, min_frames=4)
+        masks = sel.random_chunks([23, 41, 17, 64], 77, chunk_frames=10, seed=seed, min_frames=4)
         assert sum(int(m.sum()) for m in masks) == 77
-        assert min(e - s for m in masks for s, e in ds.segments(m)) >= 4
+        assert min(e - s for m in masks for s, e in sel.segments(m)) >= 4
 
 
 def test_drop_short_runs_counts_what_it_drops():
-    masks, dropped = ds.drop_short_runs([np.array([1, 0, 1, 1, 1, 1, 0, 1, 1], bool)], 3)
-    assert dropped == 2 and ds.segments(masks[0]) == [(2, 6)]
+    masks, dropped = sel.drop_short_runs([np.array([1, 0, 1, 1, 1, 1, 0, 1, 1], bool)], 3)
+    assert dropped == 2 and sel.segments(masks[0]) == [(2, 6)]
 
 
 def test_empty_masks_and_bad_budget_are_clear_errors():
     lengths = [10, 10]
     empty = [np.zeros(10, bool)] * 2
     with pytest.raises(ValueError, match="masks are empty"):
-        ds.kept_masks(ds.dataset_spec("B2"), lengths, empty, empty, ds.BuildParams())
+        sel.kept_masks(ds.dataset_spec("B2"), lengths, empty, empty, ds.BuildParams())
     some = [np.ones(10, bool), np.zeros(10, bool)]
     with pytest.raises(ValueError, match="budget_fraction"):
-        ds.kept_masks(ds.dataset_spec("B2"), lengths, some, empty, ds.BuildParams(budget_fraction=0.2))
+        sel.kept_masks(ds.dataset_spec("B2"), lengths, some, empty, ds.BuildParams(budget_fraction=0.2))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tsdpipe import datasets as ds
+from tsdpipe import selection as sel
 from tsdcore import robomimic_io as rio
 from test_robomimic_io import make_demo
 
@@ -22,7 +23,7 @@ def test_segments_load_in_robomimic_sequence_dataset(tmp_path):
     keep[1][5:7] = True  # shorter than min_segment_frames: dropped and counted
     out = tmp_path / "B2.hdf5"
     params = ds.BuildParams(min_segment_frames=4, valid_fraction=0.34)
-    keep, dropped = ds.drop_short_runs(keep, params.min_segment_frames)
+    keep, dropped = sel.drop_short_runs(keep, params.min_segment_frames)
     row = ds.write_dataset(demo_file, ["demo_0", "demo_1", "demo_2"], keep, out, params=params, file_attrs={},
                            dropped=dropped)
     assert row == {"demos": 2, "starts_kept": 1, "segments": 3, "frames": 9 + 8 + 40, "dropped_segments": 1}

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from tsdpipe import datasets as ds
+from tsdpipe import selection as sel
 from tsdpipe import expansion as ex
 from tsdcore import robomimic_io as rio
 from tsdcore import sim
@@ -25,7 +26,7 @@ SEED = 3
 
 def test_held_out_is_the_complement_of_a_and_empty_is_an_error():
     held = ex.held_out_indices(10, 0.5, seed=1)
-    base = ds.subset_indices(10, 0.5, seed=1)
+    base = sel.subset_indices(10, 0.5, seed=1)
     assert sorted([*held, *base]) == list(range(10)) and len(held) == 5
     with pytest.raises(ValueError, match=r"datasets\.a_fraction=1\.0.*no held-out demos"):
         ex.held_out_indices(10, 1.0, seed=1)
@@ -67,13 +68,13 @@ def test_plan_follows_the_demo_order_then_time():
 
 def test_full_masks_take_whole_demos_then_a_prefix_exactly():
     masks = ex.full_masks([30, 20, 25, 40], 62, min_frames=4)
-    assert [ds.segments(m) for m in masks] == [[(0, 30)], [(0, 20)], [(0, 12)], []]
+    assert [sel.segments(m) for m in masks] == [[(0, 30)], [(0, 20)], [(0, 12)], []]
     # remainder 2 < min_frames: the previous demo gives 2 frames to the last one
     masks = ex.full_masks([30, 20, 25], 52, min_frames=4)
-    assert [ds.segments(m) for m in masks] == [[(0, 30)], [(0, 18)], [(0, 4)]]
+    assert [sel.segments(m) for m in masks] == [[(0, 30)], [(0, 18)], [(0, 4)]]
     assert sum(int(m.sum()) for m in masks) == 52
     masks = ex.full_masks([3, 30], 10, min_frames=4)  # a demo below min_frames is passed over
-    assert [ds.segments(m) for m in masks] == [[], [(0, 10)]]
+    assert [sel.segments(m) for m in masks] == [[], [(0, 10)]]
     assert sum(int(m.sum()) for m in ex.full_masks([30, 20], 50, 4)) == 50
     with pytest.raises(ValueError, match="exactly 51 frames"):
         ex.full_masks([30, 20], 51, min_frames=4)

@@ -51,8 +51,8 @@ import numpy as np
 
 from tsdcore import robomimic_io
 from tsdcore.validate import validate_demo_file
-from tsdpipe import datasets
-from tsdpipe.registry import BuildParams, ExpansionParams, settings_from_args
+from tsdpipe import datasets, selection
+from tsdpipe.registry import BuildParams, ExpansionParams, dataset_spec, settings_from_args
 
 SALIENT = "A3_expand_salient"
 FULL = "A3_expand_full"
@@ -78,7 +78,7 @@ class Interval:
 
 def held_out_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
     """Sorted indices of the demos not in the base subset A; ValueError if there are none."""
-    base = datasets.subset_indices(n_demos, a_fraction, seed)
+    base = selection.subset_indices(n_demos, a_fraction, seed)
     held = np.setdiff1d(np.arange(n_demos), base)
     if len(held) == 0:
         raise ValueError(
@@ -99,9 +99,9 @@ def salient_intervals(precise: np.ndarray, agile: np.ndarray, margin: int,
                       min_frames: int) -> tuple[list[tuple[int, int]], int]:
     """Runs of ``precise | agile`` widened by ``margin``; runs shorter than ``min_frames`` are
     dropped. Returns the ``(start, end)`` runs and the number dropped."""
-    mask = datasets.dilate(np.asarray(precise, dtype=bool) | np.asarray(agile, dtype=bool), margin)
-    kept, dropped = datasets.drop_short_runs([mask], min_frames)
-    return datasets.segments(kept[0]), dropped
+    mask = selection.dilate(np.asarray(precise, dtype=bool) | np.asarray(agile, dtype=bool), margin)
+    kept, dropped = selection.drop_short_runs([mask], min_frames)
+    return selection.segments(kept[0]), dropped
 
 
 def plan_intervals(order: Sequence[int], precise: Sequence[np.ndarray], agile: Sequence[np.ndarray],
@@ -242,7 +242,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
     names, lengths, precise, agile, source_sha, saliency_sha = datasets.read_source(demo_file, saliency_file)
     if expansion.max_new_frames is not None and expansion.max_new_frames < 1:
         raise ValueError(f"datasets.expansion.max_new_frames must be >= 1 or null, got {expansion.max_new_frames}")
-    base = datasets.subset_indices(len(names), params.a_fraction, params.seed)
+    base = selection.subset_indices(len(names), params.a_fraction, params.seed)
     held = held_out_indices(len(names), params.a_fraction, params.seed)
     order_all = held_out_order(held, 1.0, params.seed)
     order = held_out_order(held, expansion.held_out_share, params.seed)
@@ -258,7 +258,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
     n_new = stats["new_frames"]
 
     base_names = [names[i] for i in base]
-    base_keep, base_dropped = datasets.kept_masks(datasets.dataset_spec("A3"), [lengths[i] for i in base],
+    base_keep, base_dropped = selection.kept_masks(dataset_spec("A3"), [lengths[i] for i in base],
                                                   [precise[i] for i in base], [agile[i] for i in base], params)
     base_segments, base_sources = datasets.kept_segments(demo_file, base_names, base_keep)
     n_base = int(sum(d.num_samples for d in base_segments))

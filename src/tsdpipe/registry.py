@@ -111,6 +111,12 @@ def dataset_spec(name: str) -> DatasetSpec:
         raise ValueError(f"unknown dataset {name!r}; known: {sorted(DATASETS)}") from None
 
 
+def sort_by_dataset(table, columns: list[str]):
+    """Sort a DataFrame by ``columns``; the ``dataset`` column in the paper's order (A1 ... ablations)."""
+    order = {name: i for i, name in enumerate(DATASETS)}
+    return table.sort_values(columns, key=lambda c: c.map(order) if c.name == "dataset" else c)
+
+
 _JSON_TYPES = {"integer": int, "number": float, "string": str, "boolean": bool}
 
 
@@ -146,7 +152,7 @@ def settings_class(class_name: str, section: dict, exclude: tuple[str, ...] = ()
 BuildParams = settings_class("BuildParams", datasets_schema(), exclude=("names", "expansion"))
 # The ``datasets.expansion`` block: the budget of the expansion datasets.
 ExpansionParams = settings_class("ExpansionParams", datasets_schema()["properties"]["expansion"])
-# How the transitional frames of condensed datasets are chosen (``tsdpipe.datasets.condense``).
+# How the transitional frames of condensed datasets are chosen (``tsdpipe.selection.condense``).
 TRANSITIONAL_RULES = tuple(BuildParams.schema["properties"]["transitional"]["enum"])
 
 

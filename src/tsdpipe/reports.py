@@ -30,7 +30,7 @@ import pandas as pd
 
 from tsdcore.cli_util import read_json
 from tsdpipe.comparisons import comparison_table, sentence
-from tsdpipe.datasets import DATASETS, sort_by_dataset
+from tsdpipe.registry import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
 EVAL_KEYS = ("task", "train_seed", "eval_seed", "episodes", "successes", "success_rate", "per_episode")

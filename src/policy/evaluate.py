@@ -72,8 +72,76 @@ class _Slot:
         self.frames: list | None = [] if record else None
 
 
+def _start_episode(episode: int, job: dict, keys, n_obs_steps: int, idle_envs: list, notes: list) -> _Slot:
+    """An episode at its seeded initial state, in an idle environment or a new one (a rendering
+    one when the episode is recorded; without a GL backend it runs unrecorded, with a note)."""
+    seed = episode_env_seed(episode, job["seed"])
+    record = episode in set(job.get("video_episodes", []))
+    env = None
+    if record:
+        try:
+            env = sim.make_env(job["env_args"], render=True)
+            raw = sim.reset_to_seed(env, seed)
+            _render(env, 8)
+        except Exception as err:  # noqa: BLE001 - no GL backend: record without video
+            notes.append(f"episode {episode}: no video ({type(err).__name__}: {str(err)[:120]})")
+            record = False
+            if env is not None:
+                env.close()
+            env = None
+    if env is None:
+        env = idle_envs.pop() if idle_envs else sim.make_env(job["env_args"])
+        raw = sim.reset_to_seed(env, seed)
+    slot = _Slot(episode, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), n_obs_steps, record)
+    if slot.frames is not None:
+        slot.frames.append(_render(env, job.get("video_size", 256)))
+    return slot
+
+
+def _run_chunk(slot: _Slot, chunk: np.ndarray, keys, job: dict) -> int:
+    """Execute an action chunk until it ends, the task succeeds or the step cap; env steps taken."""
+    taken = 0
+    for action in chunk:
+        raw, _, _, _ = slot.env.step(action.astype(np.float64))
+        slot.steps += 1
+        taken += 1
+        slot.history.append(_obs_vector(sim.low_dim_obs(raw), keys))
+        if slot.frames is not None:
+            slot.frames.append(_render(slot.env, job.get("video_size", 256)))
+        if sim.is_success(slot.env):
+            slot.success = slot.done = True
+        elif slot.steps >= int(job["max_steps"]):
+            slot.done = True
+        if slot.done:
+            break
+    return taken
+
+
+def _finish_episode(slot: _Slot, job: dict, idle_envs: list, notes: list) -> dict:
+    """The episode's outcome entry; its environment goes back to the idle ones (a rendering one is closed)."""
+    if slot.frames is None:
+        idle_envs.append(slot.env)
+    else:
+        slot.env.close()
+    entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success, "steps": slot.steps}
+    if slot.frames and job.get("video_dir"):
+        video_dir = Path(job["video_dir"])
+        video_dir.mkdir(parents=True, exist_ok=True)
+        path = video_dir / f"episode_{slot.episode:04d}.gif"
+        try:
+            _write_gif(slot.frames, path)
+            entry["video"] = str(path)
+        except Exception as err:  # noqa: BLE001
+            notes.append(f"episode {slot.episode}: video not written ({err})")
+    return entry
+
+
 def run_episodes(job: dict) -> dict:
-    """Worker entry point (module level, spawn-safe): roll out ``job['episodes']``."""
+    """Worker entry point (module level, spawn-safe): roll out ``job['episodes']``.
+
+    Up to ``job['envs_per_worker']`` episodes run in lockstep: one batched policy call gives every
+    running episode its next action chunk; a finished episode's environment starts the next one.
+    """
     import torch
 
     from policy.model import load_policy
@@ -82,13 +150,7 @@ def run_episodes(job: dict) -> dict:
     if threads > 0:
         torch.set_num_threads(threads)
     policy, meta = load_policy(job["policy"], job.get("device", "auto"))
-    cfg = policy.cfg
     keys = meta["obs_keys"]
-    env_args = job["env_args"]
-    max_steps = int(job["max_steps"])
-    video_eps = set(job.get("video_episodes", []))
-    video_dir = Path(job["video_dir"]) if job.get("video_dir") else None
-    n_inference = job.get("num_inference_steps")
 
     pending = deque(job["episodes"])
     slots: list[_Slot] = []
@@ -100,73 +162,21 @@ def run_episodes(job: dict) -> dict:
     while pending or slots:
         t0 = time.perf_counter()
         while pending and len(slots) < job["envs_per_worker"]:
-            ep = pending.popleft()
-            seed = episode_env_seed(ep, job["seed"])
-            record = ep in video_eps
-            env = None
-            if record:
-                try:
-                    env = sim.make_env(env_args, render=True)
-                    raw = sim.reset_to_seed(env, seed)
-                    _render(env, 8)
-                except Exception as err:  # noqa: BLE001 - no GL backend: record without video
-                    notes.append(f"episode {ep}: no video ({type(err).__name__}: {str(err)[:120]})")
-                    record = False
-                    if env is not None:
-                        env.close()
-                    env = None
-            if env is None:
-                env = idle_envs.pop() if idle_envs else sim.make_env(env_args)
-                raw = sim.reset_to_seed(env, seed)
-            slot = _Slot(ep, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), cfg.n_obs_steps, record)
-            slot.noise = torch.Generator(device=policy.device).manual_seed(seed)
-            if slot.frames is not None:
-                slot.frames.append(_render(env, job.get("video_size", 256)))
+            slot = _start_episode(pending.popleft(), job, keys, policy.cfg.n_obs_steps, idle_envs, notes)
+            slot.noise = torch.Generator(device=policy.device).manual_seed(slot.env_seed)
             slots.append(slot)
         t1 = time.perf_counter()
         obs = torch.from_numpy(np.stack([np.stack(s.history) for s in slots]))
-        actions = policy.predict_action(obs, generator=[s.noise for s in slots], num_inference_steps=n_inference).cpu().numpy()
+        actions = policy.predict_action(obs, generator=[s.noise for s in slots],
+                                        num_inference_steps=job.get("num_inference_steps")).cpu().numpy()
         inference_calls += 1
         t2 = time.perf_counter()
-        for slot, chunk in zip(slots, actions):
-            for a in chunk:
-                raw, _, _, _ = slot.env.step(a.astype(np.float64))
-                slot.steps += 1
-                env_steps += 1
-                slot.history.append(_obs_vector(sim.low_dim_obs(raw), keys))
-                if slot.frames is not None:
-                    slot.frames.append(_render(slot.env, job.get("video_size", 256)))
-                if sim.is_success(slot.env):
-                    slot.success = slot.done = True
-                elif slot.steps >= max_steps:
-                    slot.done = True
-                if slot.done:
-                    break
-        t3 = time.perf_counter()
-        still = []
-        for slot in slots:
-            if not slot.done:
-                still.append(slot)
-                continue
-            if slot.frames is None:
-                idle_envs.append(slot.env)
-            else:
-                slot.env.close()
-            entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success,
-                     "steps": slot.steps}
-            if slot.frames and video_dir is not None:
-                video_dir.mkdir(parents=True, exist_ok=True)
-                path = video_dir / f"episode_{slot.episode:04d}.gif"
-                try:
-                    _write_gif(slot.frames, path)
-                    entry["video"] = str(path)
-                except Exception as err:  # noqa: BLE001
-                    notes.append(f"episode {slot.episode}: video not written ({err})")
-            results.append(entry)
-        slots = still
+        env_steps += sum(_run_chunk(slot, chunk, keys, job) for slot, chunk in zip(slots, actions))
+        results += [_finish_episode(slot, job, idle_envs, notes) for slot in slots if slot.done]
+        slots = [slot for slot in slots if not slot.done]
         t_setup += t1 - t0
         t_policy += t2 - t1
-        t_env += (t3 - t2) + (time.perf_counter() - t3)
+        t_env += time.perf_counter() - t2
     for env in idle_envs:
         env.close()
     return {"results": results, "notes": notes, "policy_s": t_policy, "env_s": t_env, "setup_s": t_setup,

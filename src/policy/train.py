@@ -14,6 +14,7 @@ import copy
 import math
 import random
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -163,6 +164,146 @@ def resumable(out_dir: str | Path, cfg: PolicyConfig, data: str | Path) -> tuple
     return True, f"resuming from step {checkpoint['step']}"
 
 
+@dataclass
+class TrainingState:
+    """Everything a training step changes, and so everything a checkpoint holds."""
+
+    policy: DiffusionPolicy
+    ema: EMA
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LambdaLR
+    data_gen: torch.Generator
+    noise_gen: torch.Generator
+    device: torch.device
+    step: int = 0
+    losses: list[float] = field(default_factory=list)
+    wall_before_s: float = 0.0
+
+
+@dataclass
+class StepTimes:
+    """Seconds spent per part of the training steps of this run."""
+
+    data: float = 0.0
+    forward_backward: float = 0.0
+    optimizer_ema: float = 0.0
+
+    def shares(self) -> dict:
+        timed = self.data + self.forward_backward + self.optimizer_ema
+        share = (lambda t: t / timed if timed else None)
+        return {"data": share(self.data), "forward_backward": share(self.forward_backward),
+                "optimizer_ema": share(self.optimizer_ema),
+                "outside_forward_backward": share(self.data + self.optimizer_ema)}
+
+
+def _resume_checkpoint(ckpt_path: Path, cfg: PolicyConfig, data: str | Path) -> dict:
+    """The checkpoint to resume from; an error unless it is of this config and data file."""
+    if not ckpt_path.is_file():
+        raise FileNotFoundError(f"{ckpt_path}: no checkpoint to resume from")
+    checkpoint = read_checkpoint(ckpt_path)
+    diff = _config_diff(checkpoint["config"], cfg.to_dict())
+    if diff:
+        raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
+    if checkpoint.get("data_sha256") != integrity.digest(data):
+        raise ValueError(f"--resume: {ckpt_path} was trained on other data than {data}")
+    return checkpoint
+
+
+def _fresh_state(cfg: PolicyConfig, dataset: SequenceDataset, device: torch.device) -> TrainingState:
+    """Seeded model, EMA, optimizer, LR schedule and generators at step 0."""
+    random.seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    policy = DiffusionPolicy(cfg, dataset.obs_dim, dataset.action_dim)
+    policy.fit_normalizers(dataset.obs, dataset.actions)
+    policy.to(device).train()
+    ema = EMA(policy, cfg)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, betas=tuple(cfg.betas),
+                                  weight_decay=cfg.weight_decay, fused=True)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(cfg))
+    return TrainingState(policy, ema, optimizer, scheduler, data_gen=torch.Generator().manual_seed(cfg.seed),
+                         noise_gen=torch.Generator(device=device).manual_seed(cfg.seed + 1), device=device)
+
+
+def _restore(state: TrainingState, checkpoint: dict, cfg: PolicyConfig) -> None:
+    """Load a checkpoint into ``state`` (and the global RNGs), so the next step is the one it stopped before."""
+    state.policy.load_state_dict(checkpoint["model"])
+    state.ema.model.load_state_dict(checkpoint["ema"])
+    state.optimizer.load_state_dict(checkpoint["optimizer"])
+    state.scheduler.load_state_dict(checkpoint["scheduler"])
+    rng = checkpoint["rng"]
+    torch.set_rng_state(rng["torch"])
+    np.random.set_state(rng["numpy"])
+    random.setstate(rng["python"])
+    state.data_gen.set_state(rng["data"])
+    if rng.get("noise_device") == str(state.device):
+        state.noise_gen.set_state(rng["noise"])
+    else:  # resumed on another device kind: continue, but no longer bit-exact
+        state.noise_gen.manual_seed(cfg.seed + 1 + checkpoint["step"])
+    if state.device.type == "cuda" and rng.get("cuda") is not None:
+        torch.cuda.set_rng_state(rng["cuda"], state.device)
+    state.step = int(checkpoint["step"])
+    state.losses = list(checkpoint["losses"])
+    state.wall_before_s = float(checkpoint.get("wall_s", 0.0))
+
+
+def _checkpoint_of(state: TrainingState, cfg: PolicyConfig, data_sha256: str, wall_s: float) -> dict:
+    """The dict :func:`write_checkpoint` writes, from the current state."""
+    device = state.device
+    return {
+        "config": cfg.to_dict(),
+        "data_sha256": data_sha256,
+        "step": state.step,
+        "model": state.policy.state_dict(),
+        "ema": state.ema.model.state_dict(),
+        "optimizer": state.optimizer.state_dict(),
+        "scheduler": state.scheduler.state_dict(),
+        "rng": {
+            "torch": torch.get_rng_state(),
+            "numpy": np.random.get_state(),
+            "python": random.getstate(),
+            "data": state.data_gen.get_state(),
+            "noise": state.noise_gen.get_state(),
+            "noise_device": str(device),
+            "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
+        },
+        "losses": state.losses,
+        "wall_s": wall_s,
+    }
+
+
+def _step(state: TrainingState, cfg: PolicyConfig, dataset: SequenceDataset, times: StepTimes) -> float:
+    """One optimizer step on a fresh batch, then the EMA update; returns the batch loss."""
+    sync = (lambda: torch.cuda.synchronize(state.device)) if state.device.type == "cuda" else (lambda: None)
+    t0 = time.perf_counter()
+    batch = dataset.sample_batch(cfg.batch_size, state.data_gen, state.device)
+    sync()
+    t1 = time.perf_counter()
+    loss = state.policy.compute_loss(batch, state.noise_gen)
+    state.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    sync()
+    t2 = time.perf_counter()
+    if cfg.grad_clip_norm > 0:
+        torch.nn.utils.clip_grad_norm_(state.policy.parameters(), cfg.grad_clip_norm)
+    state.optimizer.step()
+    state.scheduler.step()
+    state.step += 1
+    state.ema.update(state.policy, state.step)
+    value = float(loss.detach())
+    t3 = time.perf_counter()
+    times.data += t1 - t0
+    times.forward_backward += t2 - t1
+    times.optimizer_ema += t3 - t2
+    state.losses.append(value)
+    return value
+
+
+def _loss_curve(losses: list[float], every: int) -> list[list[float]]:
+    """[[last step of each block of ``every`` steps, mean loss of the block], ...]."""
+    return [[min(i + every, len(losses)), float(np.mean(losses[i:i + every]))] for i in range(0, len(losses), every)]
+
+
 def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: bool = False,
           progress: bool = True, step_callback: Callable[[int, float], None] | None = None,
           stop_after_s: float | None = None, stop_at_step: int | None = None) -> dict:
@@ -175,19 +316,12 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     step_callback : called as ``f(step, loss)`` after every completed optimizer step (after the
         step's checkpoint, if any) - tests use it to interrupt a run.
     """
+    from tqdm import tqdm
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / CHECKPOINT
-    checkpoint = None
-    if resume:
-        if not ckpt_path.is_file():
-            raise FileNotFoundError(f"{ckpt_path}: no checkpoint to resume from")
-        checkpoint = read_checkpoint(ckpt_path)
-        diff = _config_diff(checkpoint["config"], cfg.to_dict())
-        if diff:
-            raise ValueError(f"--resume with a config that differs from the checkpoint's in: {', '.join(diff)}")
-        if checkpoint.get("data_sha256") != integrity.digest(data):
-            raise ValueError(f"--resume: {ckpt_path} was trained on other data than {data}")
+    checkpoint = _resume_checkpoint(ckpt_path, cfg, data) if resume else None
 
     if cfg.num_threads > 0:
         torch.set_num_threads(cfg.num_threads)
@@ -195,102 +329,27 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     env_args = robomimic_io.read_env_args(data)
     obs_keys = obs_keys_for(cfg, env_args)
     dataset = SequenceDataset(data, obs_keys, cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps)
-
-    random.seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    torch.manual_seed(cfg.seed)
-    policy = DiffusionPolicy(cfg, dataset.obs_dim, dataset.action_dim)
-    policy.fit_normalizers(dataset.obs, dataset.actions)
-    policy.to(device).train()
-    ema = EMA(policy, cfg)
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, betas=tuple(cfg.betas),
-                                  weight_decay=cfg.weight_decay, fused=True)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(cfg))
-    data_gen = torch.Generator().manual_seed(cfg.seed)
-    noise_gen = torch.Generator(device=device).manual_seed(cfg.seed + 1)
-
-    step, losses, wall_before = 0, [], 0.0
+    state = _fresh_state(cfg, dataset, device)
     if checkpoint is not None:
-        policy.load_state_dict(checkpoint["model"])
-        ema.model.load_state_dict(checkpoint["ema"])
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        scheduler.load_state_dict(checkpoint["scheduler"])
-        rng = checkpoint["rng"]
-        torch.set_rng_state(rng["torch"])
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
-        data_gen.set_state(rng["data"])
-        if rng.get("noise_device") == str(device):
-            noise_gen.set_state(rng["noise"])
-        else:  # resumed on another device kind: continue, but no longer bit-exact
-            noise_gen.manual_seed(cfg.seed + 1 + checkpoint["step"])
-        if device.type == "cuda" and rng.get("cuda") is not None:
-            torch.cuda.set_rng_state(rng["cuda"], device)
-        step = int(checkpoint["step"])
-        losses = list(checkpoint["losses"])
-        wall_before = float(checkpoint.get("wall_s", 0.0))
-
+        _restore(state, checkpoint, cfg)
     data_sha256 = integrity.digest(data)
+    last_step = cfg.train_steps if stop_at_step is None else min(cfg.train_steps, stop_at_step)
 
-    def save_checkpoint() -> None:
-        write_checkpoint(ckpt_path, {
-            "config": cfg.to_dict(),
-            "data_sha256": data_sha256,
-            "step": step,
-            "model": policy.state_dict(),
-            "ema": ema.model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            "rng": {
-                "torch": torch.get_rng_state(),
-                "numpy": np.random.get_state(),
-                "python": random.getstate(),
-                "data": data_gen.get_state(),
-                "noise": noise_gen.get_state(),
-                "noise_device": str(device),
-                "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
-            },
-            "losses": losses,
-            "wall_s": wall_before + (time.perf_counter() - t_start),
-        })
-
-    sync = (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else (lambda: None)
-    t_data = t_net = t_opt = 0.0
-    first_step = step
-    from tqdm import tqdm
-
-    bar = tqdm(total=cfg.train_steps, initial=step, desc="train", unit="step", disable=not progress,
+    times, first_step = StepTimes(), state.step
+    bar = tqdm(total=cfg.train_steps, initial=state.step, desc="train", unit="step", disable=not progress,
                mininterval=1.0, dynamic_ncols=True)
     t_start = time.perf_counter()
+    elapsed = (lambda: state.wall_before_s + (time.perf_counter() - t_start))
     try:
-        while step < cfg.train_steps and (stop_at_step is None or step < stop_at_step):
-            t0 = time.perf_counter()
-            batch = dataset.sample_batch(cfg.batch_size, data_gen, device)
-            sync()
-            t1 = time.perf_counter()
-            loss = policy.compute_loss(batch, noise_gen)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            sync()
-            t2 = time.perf_counter()
-            if cfg.grad_clip_norm > 0:
-                torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.grad_clip_norm)
-            optimizer.step()
-            scheduler.step()
-            step += 1
-            ema.update(policy, step)
-            value = float(loss.detach())
-            t3 = time.perf_counter()
-            t_data += t1 - t0
-            t_net += t2 - t1
-            t_opt += t3 - t2
-            losses.append(value)
+        while state.step < last_step:
+            value = _step(state, cfg, dataset, times)
+            step = state.step
             if step % cfg.log_every == 0 or step == cfg.train_steps:
-                recent = losses[-cfg.log_every:]
-                bar.set_postfix(loss=f"{sum(recent) / len(recent):.4f}", lr=f"{scheduler.get_last_lr()[0]:.2e}")
+                recent = state.losses[-cfg.log_every:]
+                bar.set_postfix(loss=f"{sum(recent) / len(recent):.4f}", lr=f"{state.scheduler.get_last_lr()[0]:.2e}")
             bar.update(1)
             if cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and step < cfg.train_steps:
-                save_checkpoint()
+                write_checkpoint(ckpt_path, _checkpoint_of(state, cfg, data_sha256, elapsed()))
             if step_callback is not None:
                 step_callback(step, value)
             if stop_after_s is not None and time.perf_counter() - t_start >= stop_after_s:
@@ -298,37 +357,31 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     finally:
         bar.close()
     loop_s = time.perf_counter() - t_start
-    steps_this_run = step - first_step
-    save_checkpoint()
-    save_policy(out_dir / POLICY, ema.model, obs_keys, env_args, step)
+    write_checkpoint(ckpt_path, _checkpoint_of(state, cfg, data_sha256, elapsed()))
+    save_policy(out_dir / POLICY, state.ema.model, obs_keys, env_args, state.step)
     integrity.record(out_dir / POLICY)
 
-    k = cfg.log_every
-    curve = [[min(i + k, len(losses)), float(np.mean(losses[i:i + k]))] for i in range(0, len(losses), k)]
-    timed = t_data + t_net + t_opt
+    steps_this_run = state.step - first_step
+    rate = (lambda n: n / loop_s if steps_this_run > 0 and loop_s > 0 else None)
+    curve = _loss_curve(state.losses, cfg.log_every)
     summary = {
-        "steps": step,
+        "steps": state.step,
         "steps_this_run": steps_this_run,
-        "stopped_early": step < cfg.train_steps,
+        "stopped_early": state.step < cfg.train_steps,
         "resumed_from_step": int(checkpoint["step"]) if checkpoint is not None else None,
         "batch_size": cfg.batch_size,
-        "samples_per_s": (steps_this_run * cfg.batch_size / loop_s) if steps_this_run > 0 and loop_s > 0 else None,
-        "steps_per_s": (steps_this_run / loop_s) if steps_this_run > 0 and loop_s > 0 else None,
-        "wall_s": wall_before + loop_s,
+        "samples_per_s": rate(steps_this_run * cfg.batch_size),
+        "steps_per_s": rate(steps_this_run),
+        "wall_s": state.wall_before_s + loop_s,
         "wall_s_this_run": loop_s,
-        "time_share": {
-            "data": t_data / timed if timed else None,
-            "forward_backward": t_net / timed if timed else None,
-            "optimizer_ema": t_opt / timed if timed else None,
-            "outside_forward_backward": (t_data + t_opt) / timed if timed else None,
-        },
+        "time_share": times.shares(),
         "final_loss": curve[-1][1] if curve else None,
         "loss_curve": curve,
-        "loss_curve_every": k,
-        "ema_decay_final": ema.decay,
+        "loss_curve_every": cfg.log_every,
+        "ema_decay_final": state.ema.decay,
         "device": str(device),
         "torch_threads": torch.get_num_threads(),
-        "parameters": count_parameters(policy.unet),
+        "parameters": count_parameters(state.policy.unet),
         "dataset": dataset.summary(),
         "config": cfg.to_dict(),
     }

@@ -15,6 +15,7 @@ on the weights).
 from __future__ import annotations
 
 import argparse
+import sys
 import json
 import tempfile
 import time
@@ -26,7 +27,8 @@ import torch
 from policy.config import load_config
 from tsdcore.settings import parse_assignments as parse_set
 from policy.evaluate import evaluate
-from policy.fixtures import write_random_demo_file
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers import write_random_demo_file  # noqa: E402  (the tests' random-action demo files)
 from policy.train import train
 from tsdcore import robomimic_io, sim
 

@@ -2,7 +2,7 @@
 
 Prints samples/s and the share of step time spent outside the network's forward+backward
 (batch gathering, optimizer, EMA). Uses a small real Lift demo file recorded with random
-actions (``policy.fixtures``); the data size does not affect step time.
+actions (``tests/helpers.py``); the data size does not affect step time.
 
     python benchmarks/policy_throughput.py [--steps 30] [--threads 1] [--set key=value ...]
 """
@@ -10,6 +10,7 @@ actions (``policy.fixtures``); the data size does not affect step time.
 from __future__ import annotations
 
 import argparse
+import sys
 import json
 import tempfile
 from pathlib import Path
@@ -18,7 +19,8 @@ import torch
 
 from policy.config import load_config
 from tsdcore.settings import parse_assignments as parse_set
-from policy.fixtures import write_random_demo_file
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers import write_random_demo_file  # noqa: E402  (the tests' random-action demo files)
 from policy.train import train
 
 

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from pipeline_helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
+from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

@@ -35,7 +35,7 @@ class TaskSpec:
         size when the model is built), not only object placements and joint noise; an
         environment reused for another episode must then rebuild its model (a hard reset, about
         0.6 s) instead of a soft reset (a few ms). Can and Square are checked not to
-        (tests/test_sim.py); the two unchecked tasks are assumed to.
+        (tests/tsdcore/test_sim.py); the two unchecked tasks are assumed to.
     """
 
     name: str

@@ -17,7 +17,7 @@ interval covers episode sampling alone. With three seeds the seed level is resam
 values, which understates a large between-seed spread. Coverage of the true difference, measured
 on simulated experiments (3 seeds x 150 shared episodes, logistic success with per-seed offsets
 of standard deviation 0.15 / 0.5 / 1.0 logits, 300 experiments each): 98-100% / 93% / 87% for the
-nominal 95%; tests/test_comparisons.py checks the first case.
+nominal 95%; tests/tsdpipe/test_comparisons.py checks the first case.
 """
 
 from __future__ import annotations

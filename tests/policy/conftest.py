@@ -9,7 +9,7 @@ import torch
 
 @pytest.fixture(scope="session")
 def demo_file(tmp_path_factory):
-    from policy.fixtures import write_random_demo_file
+    from helpers import write_random_demo_file
 
     # Lengths: a normal episode, one just long enough, one shorter than a window (padded).
     return write_random_demo_file(tmp_path_factory.mktemp("demos") / "lift_random.hdf5",

@@ -1,7 +1,7 @@
 import json
 
 from policy.evaluate import episode_env_seed, evaluate
-from policy.fixtures import tiny_config
+from helpers import tiny_config
 from policy.train import train
 
 

@@ -6,7 +6,7 @@ from policy.config import PolicyConfig, load_config
 from tsdcore.settings import parse_assignments as parse_set
 from policy.model import ConditionalUnet1D, DiffusionPolicy, MinMaxNormalizer
 
-from policy.fixtures import tiny_config
+from helpers import tiny_config
 
 
 def test_unet_shapes():

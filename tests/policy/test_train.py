@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from policy import tensor_file
-from policy.fixtures import tiny_config
+from helpers import tiny_config
 from policy.model import POLICY_FORMAT, load_policy
 from policy.train import read_checkpoint, train
 
@@ -79,7 +79,7 @@ def test_resume_with_other_config_is_refused(demo_file, tmp_path):
 
 
 def test_resumable_needs_the_same_config_and_data(demo_file, tmp_path):
-    from policy.fixtures import write_random_demo_file
+    from helpers import write_random_demo_file
     from policy.train import resumable
 
     cfg = tiny_config(train_steps=4, checkpoint_every=2)

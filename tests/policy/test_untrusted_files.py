@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from policy import tensor_file
-from policy.fixtures import tiny_config
+from helpers import tiny_config
 from policy.model import POLICY_FORMAT, load_policy
 from policy.train import CHECKPOINT_FORMAT, read_checkpoint, train
 from tsdcore import integrity

@@ -1,5 +1,5 @@
 """Fault injection with real Snakemake runs: SIGKILL mid-run, a second live run, a read-only or
-full results folder. (A corrupted cache entry: tests/test_pipeline_cache.py; training killed
+full results folder. (A corrupted cache entry: tests/workflow/test_pipeline_cache.py; training killed
 with SIGKILL: tests/policy/test_train.py.)"""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline_helpers import SMOKE_CONFIG, SMOKE_DATASETS, deterministic_outputs, run_snakemake, smoke_command
-from test_pipeline_cache import check_smoke_outputs
+from helpers import SMOKE_CONFIG, SMOKE_DATASETS, deterministic_outputs, run_snakemake, smoke_command
+from helpers import check_smoke_outputs
 
 
 def _env(cache: Path) -> dict:

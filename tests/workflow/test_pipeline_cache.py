@@ -10,61 +10,10 @@ import json
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
-import pandas as pd
 import pytest
-from PIL import Image
 
-from pipeline_helpers import SMOKE_CONFIG, SMOKE_DATASETS, run_snakemake
-from tsdcore import robomimic_io
-from tsdcore.validate import validate_demo_file
-
-
-def computed(log: str) -> set[str]:
-    """Outputs a run computed (Snakemake moves each new output of a cached rule into the cache)."""
-    return {line.split()[3] for line in log.splitlines() if line.startswith("Moving output file ")}
-
-
-def restored(log: str) -> set[str]:
-    return {line.split()[3] for line in log.splitlines() if line.startswith("Symlinking output file ")}
-
-
-def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
-    """Every output of the smoke run exists and is well-formed, not merely present."""
-    res = work / "results" / "smoke"
-    frames = pd.read_csv(res / "tables" / "frames.csv")
-    assert list(frames.columns[:5]) == ["task", "dataset", "demos", "segments", "frames"]
-    assert sorted(frames["dataset"]) == sorted(names)
-    for row in frames.itertuples():
-        data = res / row.task / "datasets" / f"{row.dataset}.hdf5"
-        validate_demo_file(data, task=row.task)
-        assert robomimic_io.total_samples(data) == row.frames
-        assert len(robomimic_io.list_demos(data)) == row.segments
-    md = (res / "tables" / "frames.md").read_text()
-    assert all(name in md for name in names)
-    success = pd.read_csv(res / "tables" / "success.csv")
-    assert list(success.columns) == ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
-    assert sorted(success["dataset"]) == sorted(names)
-    assert (success["success_rate"] == success["successes"] / success["episodes"]).all()
-    comparisons = pd.read_csv(res / "tables" / "comparisons.csv")
-    assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == [["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]]
-    assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
-    for figure in sorted((work / "figures" / "smoke").rglob("*")):
-        if figure.suffix == ".png":
-            with Image.open(figure) as image:
-                image.verify()
-        elif figure.suffix == ".pdf":
-            assert figure.read_bytes()[:5] == b"%PDF-"
-    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 8
-    summary = (res / "summary.md").read_text()
-    assert "## lift" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
-    manifest = json.loads((res / "manifest.json").read_text())
-    assert manifest["config"]["results_dir"] == "results/smoke"
-    listed = set(manifest["artifacts"])
-    assert "results/smoke/tables/success.csv" in listed and "results/smoke/summary.md" in listed
-    for path, entry in manifest["artifacts"].items():
-        assert len(entry["sha256"]) == 64 and (work / path).stat().st_size == entry["bytes"]
+from helpers import SMOKE_CONFIG, SMOKE_DATASETS, check_smoke_outputs, computed, restored, run_snakemake
 
 
 @pytest.mark.slow

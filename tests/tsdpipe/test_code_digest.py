@@ -11,13 +11,11 @@ from __future__ import annotations
 
 import modulefinder
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from pipeline_helpers import REPO
+from helpers import copy_repository
 from tsdpipe.codedigest import code_digest, module_files
 
 
@@ -71,16 +69,6 @@ def test_the_digest_does_not_depend_on_where_the_clone_lives(tmp_path):
 
 # --- the probe, with real Snakemake -----------------------------------------------------------
 
-def _clone(dest: Path) -> Path:
-    """The repository's files as git sees them (tracked, plus new files not ignored)."""
-    listed = subprocess.run(["git", "-C", str(REPO), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-                            capture_output=True, check=True).stdout.decode().split("\0")
-    for rel in filter(None, listed):
-        if (REPO / rel).is_file():
-            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / rel, dest / rel)
-    return dest
-
 
 def _cached_rules(clone: Path) -> dict[str, dict]:
     """{rule: {"params": its plain params, "module": the M of its `python -m M`}} of cached rules."""
@@ -115,7 +103,7 @@ def clone(tmp_path, monkeypatch):
     monkeypatch.setenv("SNAKEMAKE_OUTPUT_CACHE", str(tmp_path / "cache"))
     monkeypatch.chdir(tmp_path)
     (tmp_path / "clone").mkdir()
-    return _clone(tmp_path / "clone")
+    return copy_repository(tmp_path / "clone")
 
 
 def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_import_it(clone):

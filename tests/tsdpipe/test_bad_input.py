@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from policy.__main__ import main as policy_main
-from policy.fixtures import tiny_config
+from helpers import tiny_config
 from policy.train import train
 from tsd.__main__ import main as tsd_main
 from tsdcore import integrity, robomimic_io

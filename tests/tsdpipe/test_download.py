@@ -18,7 +18,7 @@ import huggingface_hub.constants
 import pytest
 from huggingface_hub import hf_hub_url
 
-from loopback_hub import COMMIT, DROP_AFTER, Server, hub_env
+from helpers import COMMIT, DROP_AFTER, Server, hub_env
 from tsdpipe import download as dl
 
 SIZE = 300_000  # bytes served; several socket reads, well under a second on loopback

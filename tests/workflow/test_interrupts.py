@@ -21,7 +21,7 @@ import psutil
 import pytest
 import yaml
 
-from pipeline_helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_command
+from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_command
 
 # Trainings long enough, and evaluations with two workers each, so that both run at once; an
 # evaluation takes one of the three job slots, so a training runs beside it.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from pipeline_helpers import REPO
+from helpers import REPO
 from tsdpipe.config import config_errors, load_schema
 
 SCHEMA = load_schema(REPO / "schemas" / "config.schema.yaml")

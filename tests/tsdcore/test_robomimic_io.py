@@ -8,22 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
+from helpers import make_demo
 from tsdcore import robomimic_io as rio
-
-
-def make_demo(length: int, seed: int = 0, action_dim: int = 7) -> rio.Demo:
-    rng = np.random.default_rng(seed)
-    obs = {"robot0_eef_pos": rng.normal(size=(length + 1, 3)), "object": rng.normal(size=(length + 1, 10))}
-    return rio.Demo(
-        actions=rng.uniform(-1, 1, size=(length, action_dim)),
-        states=rng.normal(size=(length, 32)),
-        obs={k: v[:-1] for k, v in obs.items()},
-        next_obs={k: v[1:] for k, v in obs.items()},
-        rewards=np.zeros(length),
-        dones=np.r_[np.zeros(length - 1), 1].astype(int),
-        model_file="<mujoco/>",
-        attrs={"source_demo": "demo_7"},
-    )
 
 
 def test_round_trip_layout(tmp_path):

@@ -24,9 +24,9 @@ import h5py
 import pytest
 import robosuite
 
-from pipeline_helpers import SMOKE_DATASETS, deterministic_outputs
-from test_code_digest import _clone
-from test_pipeline_cache import check_smoke_outputs, computed
+from helpers import SMOKE_DATASETS, deterministic_outputs
+from helpers import copy_repository
+from helpers import check_smoke_outputs, computed
 from tsdcore import integrity
 from tsdcore.integrity import sha256_of
 
@@ -93,7 +93,7 @@ def test_two_clones_with_their_own_venvs_share_a_cache_at_once_and_match_the_fir
     for name in ("one", "two"):
         clone = tmp_path / f"clones_{name}" / "tsd-repro"
         clone.mkdir(parents=True)
-        _clone(clone)
+        copy_repository(clone)
         python = _venv_with_own_robosuite(tmp_path / f"venv_{name}")
         env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache), PYTHONPATH=str(clone / "src"),
                    PATH=f"{python.parent}{os.pathsep}{os.environ.get('PATH', '')}")

@@ -8,7 +8,7 @@ import pytest
 from tsdpipe import datasets as ds
 from tsdpipe import selection as sel
 from tsdcore import robomimic_io as rio
-from test_robomimic_io import make_demo
+from helpers import make_demo
 
 robomimic_dataset = pytest.importorskip("robomimic.utils.dataset", reason="robomimic 0.3.0 (make venv installs it)")
 ObsUtils = pytest.importorskip("robomimic.utils.obs_utils")

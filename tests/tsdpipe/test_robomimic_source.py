@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 import pytest
 
-from loopback_hub import COMMIT, Server, hub_env
+from helpers import COMMIT, Server, hub_env
 from tsdcore import robomimic_io
 from tsdpipe import download
 from tsdpipe.sources import robomimic as rm

@@ -92,7 +92,7 @@ def test_expansion_names_are_not_built_from_masks():
 
 def _non_scripted_file(path):
     """Demos with real Lift env_args but no expert_seed (as downloaded human data has)."""
-    from test_robomimic_io import make_demo
+    from helpers import make_demo
 
     rio.write_demos(path, [make_demo(30, seed=i) for i in range(3)], sim.env_args_for("lift"))
 

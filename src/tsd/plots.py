@@ -54,9 +54,13 @@ def plot_trajectories(arms: dict[str, tuple], *, title: str, max_demos: int = 30
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(5))  # fewer ticks: the labels of a 3-D box collide
+    ax.set_xlabel("x (m)", labelpad=10)
+    ax.set_ylabel("y (m)", labelpad=10)
+    ax.set_zlabel("z (m)", labelpad=10)
     handles = [plt.Line2D([], [], color=c, lw=3, label=k) for k, c in COLOURS.items()]
     ax.legend(handles=handles, loc="upper left", frameon=False)
     shown = min(n_total, max_demos)

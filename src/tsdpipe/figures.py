@@ -31,27 +31,53 @@ def _errors(rows: pd.DataFrame) -> np.ndarray:
     return 100 * np.vstack([rows["success_rate"] - rows["ci_low"], rows["ci_high"] - rows["success_rate"]])
 
 
+def _dodge(frames: pd.Series, step_pt: float = 9.0) -> dict:
+    """Horizontal offset (points) per row so that datasets of (nearly) equal frame count sit side by
+    side instead of on top of each other (B1 matches B2's count, the ablations share its budget)."""
+    offsets, groups = {}, []
+    for index, value in frames.sort_values().items():
+        if groups and abs(value - groups[-1][-1][1]) <= 0.01 * max(value, 1):
+            groups[-1].append((index, value))
+        else:
+            groups.append([(index, value)])
+    for group in groups:
+        for i, (index, _) in enumerate(group):
+            offsets[index] = (i - (len(group) - 1) / 2) * step_pt
+    return offsets
+
+
 def success_vs_frames(pooled: pd.DataFrame):
-    """Success (%, 95% interval) against dataset frames, one panel per task."""
+    """Success (%, 95% interval) against dataset frames, one panel per task, one legend entry per dataset.
+
+    Datasets with about the same frame count are drawn a few points apart, so none hides another.
+    """
+    from matplotlib.transforms import offset_copy
+
     tasks = sorted(pooled["task"].unique())
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.4 * len(tasks), 4.2), squeeze=False)
+    handles = {}
     for ax, task in zip(axes[0], tasks):
         rows = pooled[pooled["task"] == task]
-        for _, row in rows.iterrows():
+        offsets = _dodge(rows["frames"])
+        for index, row in rows.iterrows():
             colour, marker = DATASET_STYLE.get(row["dataset"], ("gray", "o"))
-            ax.errorbar(row["frames"], 100 * row["success_rate"], yerr=_errors(rows.loc[[row.name]]),
-                        fmt=marker, color=colour, capsize=3, ms=7, label=row["dataset"])
-            # random baselines share their condensed twin's frame count: label them below it
-            below = row["dataset"].endswith("1")
-            ax.annotate(row["dataset"], (row["frames"], 100 * row["success_rate"]), textcoords="offset points",
-                        xytext=(6, -11 if below else 4), fontsize=8)
+            shifted = offset_copy(ax.transData, fig=fig, x=offsets[index], y=0, units="points")
+            handles[row["dataset"]] = ax.errorbar(
+                row["frames"], 100 * row["success_rate"], yerr=_errors(rows.loc[[index]]), fmt=marker,
+                color=colour, capsize=3, ms=7, label=row["dataset"], transform=shifted)
         ax.set_title(task)
         ax.set_xlabel("frames in the training set")
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(-5, 105)
+        low, high = float(rows["frames"].min()), float(rows["frames"].max())
+        pad = 0.12 * (high - low) if high > low else 0.1 * max(high, 1.0)
+        ax.set_xlim(low - pad, high + pad)  # the shifted markers do not enter autoscaling
         ax.grid(alpha=0.3)
+    order = [name for name in DATASET_STYLE if name in handles] + [n for n in handles if n not in DATASET_STYLE]
+    fig.legend([handles[n] for n in order], order, loc="lower center", ncol=min(len(order), 5), frameon=False,
+               fontsize=9)
     fig.suptitle("Success vs dataset size (95% Wilson intervals over evaluation episodes)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 + 0.045 * ((len(order) - 1) // 5), 1, 1))
     return fig
 
 
@@ -90,7 +116,7 @@ def comparison_forest(comparisons: pd.DataFrame):
     """
     tasks = sorted(comparisons["task"].unique()) or ["(no comparisons)"]
     labels = list(dict.fromkeys(f"{a} − {b}" for a, b in zip(comparisons["dataset_a"], comparisons["dataset_b"])))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.6 * len(tasks), 0.45 * max(3, len(labels)) + 1.4),
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.0, 4.6 * len(tasks)), 0.45 * max(3, len(labels)) + 1.6),
                              squeeze=False, sharey=True)
     for ax, task in zip(axes[0], tasks):
         rows = comparisons[comparisons["task"] == task]
@@ -109,7 +135,7 @@ def comparison_forest(comparisons: pd.DataFrame):
         ax.set_xlabel("difference in success (percentage points)")
         ax.set_title(task)
         ax.grid(alpha=0.3, axis="x")
-    fig.suptitle("Paired comparisons, a − b (95% bootstrap intervals over seeds and episodes; filled = excludes 0)",
+    fig.suptitle("Paired comparisons, a − b\n(95% bootstrap intervals over seeds and episodes; filled = excludes 0)",
                  fontsize=10)
     fig.tight_layout()
     return fig

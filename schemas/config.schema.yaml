@@ -3,6 +3,13 @@ description: >
   tsd-repro pipeline configuration. Validated (and defaults filled) before any job runs;
   unknown keys are errors.
 type: object
+$defs:
+  episodes:
+    # At most policy.evaluate.EPISODES_PER_EVAL_SEED: the initial states of evaluation seeds s and
+    # s + 1 must not overlap (tests/tsdpipe/test_config.py checks the two agree).
+    type: integer
+    minimum: 1
+    maximum: 1000
 additionalProperties: false
 properties:
   tasks:
@@ -207,10 +214,8 @@ properties:
         type: object
         default: {}
       episodes:
+        $ref: "#/$defs/episodes"
         description: Evaluation episodes per (task, dataset, seed).
-        type: integer
-        minimum: 1
-        maximum: 1000
         default: 50
       tasks:
         description: >
@@ -227,10 +232,8 @@ properties:
               type: object
               default: {}
             episodes:
+              $ref: "#/$defs/episodes"
               description: Evaluation episodes per (dataset, seed) of this task.
-              type: integer
-              minimum: 1
-              maximum: 1000
         default: {}
       eval_workers:
         description: Worker processes of one evaluation (episodes are split over them; part of the result's identity).

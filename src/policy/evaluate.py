@@ -35,8 +35,8 @@ from tsdcore.interrupts import die_with_parent
 EVAL_SEED_BASE = 10_000
 # Episodes per evaluation seed: the initial states of seeds s and s + 1 never overlap.
 EPISODES_PER_EVAL_SEED = 1000
-# Default cap of lockstep envs per worker (memory): at 16 envs the DDIM-10 policy of the CPU
-# config took 19% of env time, at 32 13% (benchmarks/policy_rollout.py).
+# Default cap of lockstep envs per worker (memory); more envs per batched policy call cut the
+# policy's share of rollout time (benchmarks/policy_rollout.py prints it per count).
 MAX_DEFAULT_LOCKSTEP_ENVS = 32
 
 

@@ -50,12 +50,25 @@ def _parse_scalar(text: str, types: list[str]):
     return value if ok else text
 
 
-def coerce_strings(config, schema: dict):
+def _resolved(schema: dict, root: dict) -> dict:
+    """``schema`` with a local ``$ref`` (``#/...``) merged in (its own keywords win)."""
+    ref = schema.get("$ref")
+    if not isinstance(ref, str) or not ref.startswith("#/"):
+        return schema
+    target = root
+    for part in ref[2:].split("/"):
+        target = target[part]
+    return {**_resolved(target, root), **{k: v for k, v in schema.items() if k != "$ref"}}
+
+
+def coerce_strings(config, schema: dict, root: dict | None = None):
     """Turn strings into the numbers/booleans/nulls the schema asks for, in place.
 
     ``snakemake --config demos='{n_demos: 5}'`` delivers nested values as strings; this makes
-    them what a YAML config file would have given.
+    them what a YAML config file would have given. ``root`` (default ``schema``) resolves ``$ref``.
     """
+    root = schema if root is None else root
+    schema = _resolved(schema, root)
     types = schema.get("type", [])
     types = [types] if isinstance(types, str) else list(types)
     if isinstance(config, dict):
@@ -63,10 +76,10 @@ def coerce_strings(config, schema: dict):
         for key in config:
             sub = properties.get(key, others if isinstance(others, dict) else None)
             if sub is not None:
-                config[key] = coerce_strings(config[key], sub)
+                config[key] = coerce_strings(config[key], sub, root)
         return config
     if isinstance(config, list) and "items" in schema:
-        return [coerce_strings(item, schema["items"]) for item in config]
+        return [coerce_strings(item, schema["items"], root) for item in config]
     if isinstance(config, str):
         return _parse_scalar(config, types)
     return config

@@ -99,3 +99,12 @@ def test_per_task_settings_and_per_dataset_seeds_reach_the_commands(tmp_path, sn
     # every policy, whatever its training seed, runs the same episodes: paired comparisons
     assert evals and all("--episodes 3 --seed 4 " in line for line in evals)
     assert any("tsdpipe.reports comparisons" in line for line in lines)
+
+
+def test_episode_bounds_agree_with_the_evaluation_seed_spacing():
+    from policy.evaluate import EPISODES_PER_EVAL_SEED
+
+    assert SCHEMA["$defs"]["episodes"]["maximum"] == EPISODES_PER_EVAL_SEED
+    too_many = {"policy": {"episodes": EPISODES_PER_EVAL_SEED + 1, "tasks": {"can": {"episodes": 0}}}}
+    problems = config_errors(too_many, SCHEMA)
+    assert any("policy.episodes" in p for p in problems) and any("policy.tasks.can.episodes" in p for p in problems)

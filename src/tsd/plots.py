@@ -141,8 +141,11 @@ def plot_convergence(arms: dict[str, dict], *, title: str):
     ax_h.set_ylabel("ΔH (nats)")
     ax_m.set_title("agile consensus curve")
     ax_h.set_title("entropy curve")
+    from matplotlib.ticker import MaxNLocator
+
     for ax in (ax_m, ax_h):
         ax.set_xlabel("number of demos n")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # demo counts are whole
         ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
         if len(arms) > 1:

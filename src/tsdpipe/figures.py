@@ -97,6 +97,10 @@ def dataset_bars(pooled: pd.DataFrame, names, title: str):
         colour = DATASET_STYLE.get(name, ("gray", "o"))[0]
         ax.bar(x, 100 * rows["success_rate"], width, color=colour, label=name,
                yerr=_errors(rows.fillna(0)), capsize=3)
+        for xi, rate in zip(x, rows["success_rate"]):
+            if np.isfinite(rate):  # the value at the bar's foot, clear of the error bar; 0% is visible too
+                ax.annotate(f"{100 * rate:.0f}%", (xi, 0), textcoords="offset points", xytext=(0, 3), ha="center",
+                            fontsize=7, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
     ax.set_xticks(np.arange(len(tasks)), tasks)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)

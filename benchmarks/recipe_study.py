@@ -43,7 +43,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEMOS = Path("/work/demos/{task}/demos.hdf5")
+# The pipeline's demo file of a task (`snakemake -j2 results/<task>/demos.hdf5`), or --demos.
+DEMOS = str(REPO / "results" / "{task}" / "demos.hdf5")
 TASKS = ("lift", "can", "square")
 
 # Fields every run shares: one thread (CPU-seconds are comparable), checkpoints only where a
@@ -124,12 +125,12 @@ def write_rows(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def build_b3(task: str, work: Path) -> Path:
+def build_b3(task: str, work: Path, demos_template: str = DEMOS) -> Path:
     """B3 of ``task`` (``python -m tsdpipe.datasets build``, default parameters) in ``work``."""
     out = work / task / "B3.hdf5"
     if out.is_file():
         return out
-    demos = Path(str(DEMOS).format(task=task))
+    demos = Path(demos_template.format(task=task))
     if not demos.is_file():
         raise FileNotFoundError(f"{demos}: no demo file for {task}")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -253,6 +254,7 @@ def main(argv=None) -> int:
     parser.add_argument("--eval-seed", type=int, default=1000, help="never one of the tables' seeds 0-9")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
     parser.add_argument("--work", type=Path, default=REPO / ".cache" / "recipe_study")
+    parser.add_argument("--demos", default=DEMOS, help="demo file per task, {task} replaced (default: %(default)s)")
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args(argv)
     if 0 <= args.eval_seed <= 9:
@@ -270,7 +272,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"unknown task(s) {unknown} (known: {', '.join(TASKS)})")
     plan = [(t, r, recipe_config(r, args.train_steps)) for t in tasks for r in args.recipes.split(",")]
     for task, name, cfg in plan:
-        data = build_b3(task, args.work)
+        data = build_b3(task, args.work, args.demos)
         run_dir = args.work / task / name / f"steps{cfg.train_steps}"
         for step in snapshot_steps(args.snapshots, cfg.train_steps):
             row = {"task": task, "recipe": name, **recipe_row_fields(cfg), "train_steps": cfg.train_steps,

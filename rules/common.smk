@@ -231,12 +231,17 @@ def dataset_targets():
     )
 
 
+def policy_datasets():
+    """Datasets that get policies: policy.datasets, or every built one."""
+    return config["policy"]["datasets"] or DATASET_NAMES
+
+
 def eval_targets():
-    """Every evaluation JSON: per task, dataset and that dataset's training seeds."""
+    """Every evaluation JSON: per task, dataset with policies and that dataset's training seeds."""
     return [
         rules.evaluate_policy.output.outcomes.format(task=task, name=name, seed=seed)
         for task in TASKS
-        for name in DATASET_NAMES
+        for name in policy_datasets()
         for seed in policy_seeds(name)
     ]
 

@@ -188,6 +188,14 @@ properties:
         uniqueItems: true
         items: {type: integer, minimum: 0}
         default: [0]
+      datasets:
+        description: >
+          Datasets that get policies (trained and evaluated), a subset of datasets.names; null: all
+          of them. The others are still built and counted in the frame table.
+        type: [array, "null"]
+        uniqueItems: true
+        items: {$ref: "#/properties/datasets/properties/names/items"}
+        default: null
       seeds_by_dataset:
         description: >
           Training seeds of the datasets named here, in place of `seeds` (e.g. {B3: [0, 1, 2]}):

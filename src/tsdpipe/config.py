@@ -89,11 +89,17 @@ def cross_field_errors(config: dict) -> list[str]:
     """Problems between sections that a schema cannot express (config with defaults filled)."""
     from tsdpipe.registry import DATASETS
 
+    problems = []
     expansion = [n for n in config["datasets"]["names"] if DATASETS[n].kind == "expansion"]
     if expansion and config["demos"]["source"] != "scripted":
-        return [f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "
-                f"needs demos.source scripted (not {config['demos']['source']!r}); remove them from datasets.names"]
-    return []
+        problems.append(f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "
+                        f"needs demos.source scripted (not {config['demos']['source']!r}); remove them from "
+                        "datasets.names")
+    missing = [n for n in config["policy"]["datasets"] or [] if n not in config["datasets"]["names"]]
+    if missing:
+        problems.append(f"policy.datasets: {', '.join(missing)} not in datasets.names, so never built; "
+                        "add them there or remove them here")
+    return problems
 
 
 def config_errors(config: dict, schema: dict) -> list[str]:

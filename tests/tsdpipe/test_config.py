@@ -108,3 +108,15 @@ def test_episode_bounds_agree_with_the_evaluation_seed_spacing():
     too_many = {"policy": {"episodes": EPISODES_PER_EVAL_SEED + 1, "tasks": {"can": {"episodes": 0}}}}
     problems = config_errors(too_many, SCHEMA)
     assert any("policy.episodes" in p for p in problems) and any("policy.tasks.can.episodes" in p for p in problems)
+
+
+def test_policy_datasets_limit_the_trainings_not_the_datasets(tmp_path, snakemake_run):
+    proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
+                         "--config", "policy={datasets: [B2, B1]}")
+    lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
+    trained = {line.split("/policies/")[1].split("/")[0] for line in lines if line.startswith("python -m policy train")}
+    built = {line.split("--name ")[1].split()[0] for line in lines if line.startswith("python -m tsdpipe.datasets build")}
+    assert trained == {"B1", "B2"} and {"A3", "B1", "B2"} <= built
+    bad = snakemake_run(tmp_path, "-n", "--configfile", str(REPO / "configs" / "smoke.yaml"),
+                        "--config", "policy={datasets: [B3]}", check=False)
+    assert bad.returncode != 0 and "policy.datasets: B3 not in datasets.names" in bad.stdout + bad.stderr

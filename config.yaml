@@ -13,7 +13,11 @@ demos:
 # policy recipe from PolicyConfig (src/policy/config.py; chosen by benchmarks/recipe_study.py,
 # README "Recipe study"). Can needs longer training than Lift; B1, B2 and B3 get three training
 # seeds each, so that comparisons.csv covers seed variation.
+# Policies for the A and B datasets (full, condensed, random): the comparisons B2-B3, B2-B1, A2-A3 and
+# A2-A1. The ablations and the expansion datasets are built and counted, but trained only by
+# configs/full.yaml (it does not fit the 3-hour budget of this run; README, "Cost").
 policy:
+  datasets: [A1, A2, A3, B1, B2, B3]
   tasks:
     can: {params: {train_steps: 10000}}
   seeds: [0]

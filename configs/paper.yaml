@@ -16,6 +16,7 @@ datasets:
 # The paper's policy (Chi et al. 2023 low-dim CNN). config.yaml is read first: its Can training
 # length is overridden here.
 policy:
+  datasets: null          # a policy for each of its datasets (config.yaml trains only A and B)
   params: {preset: paper}
   tasks:
     can: {params: {train_steps: 500000}}

@@ -12,6 +12,7 @@ datasets:
   names: [A3, B2, B1, A3_expand_salient, A3_expand_full]
 
 policy:
+  datasets: null                                  # a policy for each of its datasets
   seeds: [0]
   seeds_by_dataset: {B1: [0], B2: [0], B3: [0]}   # config.yaml's three seeds, cut to one
   params: {train_steps: 40, batch_size: 32, checkpoint_every: 20, down_dims: [16, 32], log_every: 10}

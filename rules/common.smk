@@ -232,8 +232,9 @@ def dataset_targets():
 
 
 def policy_datasets():
-    """Datasets that get policies: policy.datasets, or every built one."""
-    return config["policy"]["datasets"] or DATASET_NAMES
+    """Built datasets that get policies: those of datasets.names in policy.datasets (null: all)."""
+    wanted = config["policy"]["datasets"]
+    return [name for name in DATASET_NAMES if wanted is None or name in wanted]
 
 
 def eval_targets():

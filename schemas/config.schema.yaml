@@ -190,8 +190,8 @@ properties:
         default: [0]
       datasets:
         description: >
-          Datasets that get policies (trained and evaluated), a subset of datasets.names; null: all
-          of them. The others are still built and counted in the frame table.
+          Datasets that get policies (trained and evaluated): those of datasets.names listed here;
+          null: all of them. The others are still built and counted in the frame table.
         type: [array, "null"]
         uniqueItems: true
         items: {$ref: "#/properties/datasets/properties/names/items"}

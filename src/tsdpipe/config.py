@@ -95,10 +95,6 @@ def cross_field_errors(config: dict) -> list[str]:
         problems.append(f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "
                         f"needs demos.source scripted (not {config['demos']['source']!r}); remove them from "
                         "datasets.names")
-    missing = [n for n in config["policy"]["datasets"] or [] if n not in config["datasets"]["names"]]
-    if missing:
-        problems.append(f"policy.datasets: {', '.join(missing)} not in datasets.names, so never built; "
-                        "add them there or remove them here")
     return problems
 
 

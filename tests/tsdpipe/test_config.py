@@ -111,12 +111,16 @@ def test_episode_bounds_agree_with_the_evaluation_seed_spacing():
 
 
 def test_policy_datasets_limit_the_trainings_not_the_datasets(tmp_path, snakemake_run):
-    proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
-                         "--config", "policy={datasets: [B2, B1]}")
-    lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
-    trained = {line.split("/policies/")[1].split("/")[0] for line in lines if line.startswith("python -m policy train")}
-    built = {line.split("--name ")[1].split()[0] for line in lines if line.startswith("python -m tsdpipe.datasets build")}
+    def trained_and_built(policy):
+        proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
+                             "--config", f"policy={policy}")
+        lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
+        trained = {line.split("/policies/")[1].split("/")[0] for line in lines if line.startswith("python -m policy train")}
+        built = {line.split("--name ")[1].split()[0] for line in lines if line.startswith("python -m tsdpipe.datasets build")}
+        return trained, built
+
+    trained, built = trained_and_built("{datasets: [B2, B1]}")
     assert trained == {"B1", "B2"} and {"A3", "B1", "B2"} <= built
-    bad = snakemake_run(tmp_path, "-n", "--configfile", str(REPO / "configs" / "smoke.yaml"),
-                        "--config", "policy={datasets: [B3]}", check=False)
-    assert bad.returncode != 0 and "policy.datasets: B3 not in datasets.names" in bad.stdout + bad.stderr
+    # a listed dataset that the run does not build gets no policy (B3 is not among smoke's datasets)
+    trained, _ = trained_and_built("{datasets: [B3, B2]}")
+    assert trained == {"B2"}

@@ -204,8 +204,11 @@ def plot(rows: list[dict], path: Path) -> None:
         return
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.6 * len(tasks), 5.4), squeeze=False)
     runs = list(dict.fromkeys((r["recipe"], r["train_steps"]) for r in rows))  # one line per run
-    colours = {run: plt.cm.tab10(i % 10) for i, run in enumerate(runs)}
+    # One colour per recipe in every panel; runs of one recipe with other lengths get other dashes.
+    recipes = list(dict.fromkeys(RECIPES)) + [n for n in dict.fromkeys(r["recipe"] for r in rows) if n not in RECIPES]
+    colour_of = {name: plt.cm.tab10(i % 10) for i, name in enumerate(recipes)}
     for ax, task in zip(axes[0], tasks):
+        drawn: dict[str, int] = {}
         for run in runs:
             name = run[0]
             pts = sorted((r for r in rows if r["task"] == task and (r["recipe"], r["train_steps"]) == run),
@@ -219,10 +222,12 @@ def plot(rows: list[dict], path: Path) -> None:
             p = pts[0]
             label = (f"{name}: {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
                      f"to {int(p['train_steps']) / 1000:g}k, {p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
-            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colours[run], label=label)
+            colour, dashes = colour_of[name], ("-", "--", ":", "-.")[drawn.get(name, 0) % 4]
+            drawn[name] = drawn.get(name, 0) + 1
+            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colour, linestyle=dashes, label=label)
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
-                            textcoords="offset points", xytext=(4, -10), fontsize=7, color=colours[run])
+                            textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
         if task in FLOORS:
             ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
             ax.annotate(f"issue 12 floor {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",

@@ -27,9 +27,9 @@ localrules:
     manifest,
 
 
+# Everything the configuration describes.
 rule all:
     default_target: True
-    """Everything the configuration describes."""
     input:
         demo_targets(),
         tsd_targets(),

@@ -9,9 +9,11 @@ processes) run on as orphans. Two pieces close that gap:
   Snakemake's own handlers of SIGINT and SIGTERM: each signal first sends SIGTERM to every
   process the run has started (jobs, their shells, their workers), then lets Snakemake handle
   it as usual (it sees the jobs fail, removes their outputs and exits). Processes still alive
-  ``grace_s`` seconds later get SIGKILL. A repeated Ctrl-C does the same for any new process
-  and is not passed on: Snakemake is already shutting down, and a second KeyboardInterrupt
-  would cut its cleanup short.
+  ``grace_s`` seconds later get SIGKILL. Snakemake starts jobs from worker threads, so a job
+  it had just handed over can start after the signal; from the first signal on, a watcher
+  thread therefore stops every new process of the run as soon as it appears. A repeated
+  Ctrl-C is not passed on: Snakemake is already shutting down, and a second
+  KeyboardInterrupt would cut its cleanup short.
 - :func:`die_with_parent`, run at the start of a worker process, makes the kernel end the
   worker when the process that started it ends, however it ends (even by SIGKILL).
 
@@ -27,23 +29,27 @@ import os
 import signal
 import sys
 import threading
+import time
 
 GRACE_S = 5.0
+WATCH_POLL_S = 0.1
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def stop_jobs_on_interrupt(grace_s: float = GRACE_S) -> None:
+def stop_jobs_on_interrupt(grace_s: float = GRACE_S, poll_s: float = WATCH_POLL_S) -> None:
     """Make SIGINT and SIGTERM to this process end all its descendants first (main thread only).
 
     Parameters
     ----------
     grace_s : seconds a signalled process has to exit after SIGTERM before it gets SIGKILL.
+    poll_s : seconds between two looks for processes started after the first signal.
     """
     import psutil
 
     me = psutil.Process()
     signalled: set[int] = set()
     seen: set[int] = set()
+    lock = threading.RLock()  # a second signal may arrive while the main thread holds it
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def kill_survivors(procs: list) -> None:
@@ -51,21 +57,36 @@ def stop_jobs_on_interrupt(grace_s: float = GRACE_S) -> None:
         for proc in alive:
             _send(proc, signal.SIGKILL)
 
-    def handler(signum, frame):
-        repeated = signum in seen
-        seen.add(signum)
-        try:
-            new = [p for p in me.children(recursive=True) if p.pid not in signalled]
-        except psutil.Error:
-            new = []
-        for proc in new:
-            _send(proc, signal.SIGTERM)
-            signalled.add(proc.pid)
-        print(f"{signal.Signals(signum).name}: stopping {len(new)} processes of this run "
-              f"(SIGKILL for any left after {grace_s:g} s)", file=sys.stderr, flush=True)
+    def stop_new() -> int:
+        with lock:
+            try:
+                new = [p for p in me.children(recursive=True) if p.pid not in signalled]
+            except psutil.Error:
+                new = []
+            for proc in new:
+                _send(proc, signal.SIGTERM)
+                signalled.add(proc.pid)
         if new:
             # not a daemon: Snakemake may exit first, and the survivors must still be ended
-            threading.Thread(target=kill_survivors, args=(new,), name="stop-jobs").start()
+            threading.Thread(target=kill_survivors, args=(new,), name="stop-jobs", daemon=False).start()
+        return len(new)
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            try:
+                stop_new()
+            except RuntimeError:  # no new thread at interpreter shutdown: the run is ending
+                return
+
+    def handler(signum, frame):
+        repeated = signum in seen
+        if not seen:
+            threading.Thread(target=watch, name="stop-new-jobs", daemon=True).start()
+        seen.add(signum)
+        stopped = stop_new()
+        print(f"{signal.Signals(signum).name}: stopping {stopped} processes of this run, and any it "
+              f"starts from now on (SIGKILL for any left after {grace_s:g} s)", file=sys.stderr, flush=True)
         handle = previous[signum]
         if repeated and signum == signal.SIGINT:
             return  # Snakemake is already shutting down: a second KeyboardInterrupt would cut it short

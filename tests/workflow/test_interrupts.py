@@ -2,9 +2,9 @@
 
 The run is signalled while a training and an evaluation with two spawned workers are both
 running (the smoke configuration with longer trainings and evaluations, so that they overlap).
-After each signal every process of the run is gone within 10 s, nothing is half-written, and
-the next run takes over; the last one completes, with outputs bit-identical to an
-uninterrupted run of the same configuration.
+Each case starts from the same state; after the signal every process of the run is gone within
+10 s and nothing is half-written; after the two-signal cases the next run completes, with
+outputs bit-identical to an uninterrupted run of the same configuration.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_co
 
 # Trainings long enough, and evaluations with two workers each, so that both run at once; an
 # evaluation takes one of the three job slots, so a training runs beside it.
-OVERLAP = {"policy": {"params": {"train_steps": 400, "checkpoint_every": 50}, "episodes": 4, "eval_workers": 2},
+OVERLAP = {"policy": {"params": {"train_steps": 400, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
            "datasets": {"names": ["A3", "B2", "B1", "A3_expand_full"]}}
 OVERLAP_ARGS = ["-j3", "--set-threads", "evaluate_policy=1"]
 # (case, whom the signals go to, the signals): Ctrl-C in a terminal signals the whole process
@@ -34,6 +34,9 @@ CASES = [("Ctrl-C", "group", [signal.SIGINT]),
          ("Ctrl-C twice", "group", [signal.SIGINT, signal.SIGINT]),
          ("SIGTERM (a scheduler)", "snakemake", [signal.SIGTERM]),
          ("SIGINT, then SIGTERM", "snakemake", [signal.SIGINT, signal.SIGTERM])]
+# The rerun is checked after the two-signal cases: the second signal cuts Snakemake's own
+# clean-up short, so they leave the most to take over (a run takes about a minute).
+RERUN_CASES = {"Ctrl-C twice", "SIGINT, then SIGTERM"}
 
 
 def _env(cache: Path) -> dict:
@@ -83,62 +86,75 @@ def _copy_cache(source: Path, dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.slow
-def test_interrupts_end_every_process_of_the_run_and_the_rerun_completes(smoke_first_run, tmp_path):
-    # the uninterrupted reference; both start from the smoke run's cache (demos, TSD, datasets)
-    overlap = tmp_path / "overlap.yaml"
+def _interrupt(case: str, target: str, signals: list, command: list[str], work: Path, cache: Path, log: Path):
+    """Start the run, signal it once a training and an evaluation overlap, check every process ends."""
+    with open(log, "w") as out:
+        run = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=_env(cache),
+                               start_new_session=True)
+    deadline = time.monotonic() + 600
+    try:
+        while not _training_and_evaluation_with_workers(_processes_in(work)):
+            assert run.poll() is None, f"{case}: the run ended before a training and an evaluation overlapped"
+            assert time.monotonic() < deadline, f"{case}: no overlap of training and evaluation in 10 min"
+            time.sleep(0.2)
+        snakemake = psutil.Process(run.pid)
+        tree = [snakemake, *snakemake.children(recursive=True)]
+        signalled = time.monotonic()
+        for i, sig in enumerate(signals):
+            if i:
+                time.sleep(0.5)
+            os.killpg(run.pid, sig) if target == "group" else os.kill(run.pid, sig)
+
+        def left():  # Snakemake, what it had started, and anything else working in the run's folder
+            return sorted({p.pid for p in tree if _alive(p)} | {p.pid for p in _processes_in(work)})
+
+        while left() and time.monotonic() - signalled < 10:
+            time.sleep(0.1)
+        assert left() == [], f"{case}: processes {left()} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
+        print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
+        assert run.wait(timeout=1) != 0
+    finally:
+        for proc in _processes_in(work):
+            try:
+                proc.kill()
+            except psutil.Error:
+                pass
+        run.wait()
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(smoke_first_run, tmp_path_factory):
+    """The overlap configuration's command-line arguments and the outputs of an uninterrupted run."""
+    root = tmp_path_factory.mktemp("uninterrupted")
+    overlap = root / "overlap.yaml"
     overlap.write_text(yaml.safe_dump(OVERLAP))
     configs = ["--configfile", str(SMOKE_CONFIG), str(overlap), *OVERLAP_ARGS]
-    reference = tmp_path / "reference"
+    reference = root / "reference"
     reference.mkdir()
-    run_snakemake(reference, "all", *configs,
-                  cache_dir=_copy_cache(smoke_first_run["cache"], tmp_path / "reference_cache"))
-    expected = deterministic_outputs(reference)
+    run_snakemake(reference, "all", *configs, cache_dir=_copy_cache(smoke_first_run["cache"], root / "cache"))
+    return configs, deterministic_outputs(reference)
 
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("case", "target", "signals"), CASES, ids=[case for case, _, _ in CASES])
+def test_an_interrupt_ends_every_process_of_the_run_and_the_rerun_completes(
+        smoke_first_run, uninterrupted, tmp_path, case, target, signals):
+    # every case starts from the same state, the smoke run's cache (demos, TSD, datasets) and no
+    # results, so that each has trainings and evaluations left to overlap
+    configs, expected = uninterrupted
     work, cache = tmp_path / "work", _copy_cache(smoke_first_run["cache"], tmp_path / "cache")
     work.mkdir()
     command = smoke_command(work)
     command = command[: command.index("-j2")] + ["all", *configs]
-    for number, (case, target, signals) in enumerate(CASES):
-        log = tmp_path / f"case{number}.log"
-        with open(log, "w") as out:
-            run = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=_env(cache),
-                                   start_new_session=True)
-        deadline = time.monotonic() + 600
-        try:
-            while not _training_and_evaluation_with_workers(_processes_in(work)):
-                assert run.poll() is None, f"{case}: the run ended before a training and an evaluation overlapped"
-                assert time.monotonic() < deadline, f"{case}: no overlap of training and evaluation in 10 min"
-                time.sleep(0.2)
-            snakemake = psutil.Process(run.pid)
-            tree = [snakemake, *snakemake.children(recursive=True)]
-            signalled = time.monotonic()
-            for i, sig in enumerate(signals):
-                if i:
-                    time.sleep(0.5)
-                os.killpg(run.pid, sig) if target == "group" else os.kill(run.pid, sig)
-
-            def left():  # Snakemake, what it had started, and anything else working in the run's folder
-                return sorted({p.pid for p in tree if _alive(p)} | {p.pid for p in _processes_in(work)})
-
-            while left() and time.monotonic() - signalled < 10:
-                time.sleep(0.1)
-            assert left() == [], f"{case}: processes {left()} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
-            print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
-            assert run.wait(timeout=1) != 0
-        finally:
-            for proc in _processes_in(work):
-                try:
-                    proc.kill()
-                except psutil.Error:
-                    pass
-            run.wait()
-        # nothing half-written: no temporary file, every artifact matches its sidecar
-        assert not list((work / "results").rglob("*.tmp")), case
-        check = subprocess.run([sys.executable, "-m", "tsdcore.integrity", "check", str(work / "results")],
-                               capture_output=True, text=True)
-        assert check.returncode == 0, (case, check.stderr)
-
+    _interrupt(case, target, signals, command, work, cache, tmp_path / "interrupted.log")
+    # nothing half-written: no temporary file, every artifact matches its sidecar
+    assert not list((work / "results").rglob("*.tmp"))
+    check = subprocess.run([sys.executable, "-m", "tsdcore.integrity", "check", str(work / "results")],
+                           capture_output=True, text=True)
+    assert check.returncode == 0, check.stderr
+    if case not in RERUN_CASES:
+        return
+    # the next run takes over and gives what the uninterrupted run gave
     run_snakemake(work, "all", *configs, cache_dir=cache)
     assert deterministic_outputs(work) == expected
 
@@ -216,3 +232,25 @@ def test_stop_jobs_on_interrupt_ends_every_descendant_then_hands_the_signal_on(s
     assert alive == []
     assert main.stdout.readline().split() == ["job", "ended", str(-signal.SIGKILL)]
     main.wait(timeout=5)
+
+
+def test_a_job_started_after_the_signal_is_stopped_too():
+    # Snakemake hands jobs to worker threads, so one can start just after the signal was handled
+    main = _python(
+        "import signal, subprocess, time\n"
+        "from tsdcore.interrupts import stop_jobs_on_interrupt\n"
+        "signalled = []\n"
+        "signal.signal(signal.SIGTERM, lambda *a: signalled.append(True))\n"
+        "stop_jobs_on_interrupt(grace_s=2)\n"
+        "print('ready', flush=True)\n"
+        "while not signalled:\n"
+        "    time.sleep(0.05)\n"
+        "started = time.monotonic()\n"
+        "late = subprocess.Popen(['sleep', '60'])\n"
+        "late.wait()\n"
+        "print(time.monotonic() - started, flush=True)\n")
+    assert main.stdout.readline().strip() == "ready"
+    main.send_signal(signal.SIGTERM)
+    # (a signal that lands between fork and exec can end it with status 0, so only its life counts)
+    out, _ = main.communicate(timeout=10)  # subprocess.TimeoutExpired if the late job ran on
+    assert float(out) < 5

@@ -1,13 +1,14 @@
 """Building blocks of the scripted demonstrator: geometry, a time-parametrised Cartesian
-reference (minimum-jerk progress + smooth via-point bumps) and a proportional OSC set-point
-tracker.
+reference (minimum-jerk progress + smooth via-point bumps, yaw or full orientation) and a
+proportional OSC set-point tracker.
 
 The OSC_POSE delta controller moves its set-point to ``eef + 0.05 m * a[:3]`` and rotates the
-orientation set-point by ``0.5 rad * a[3:6]`` (axis-angle, base frame = world frame for the
-Panda scenes: the robot base carries no rotation).  With kp=150 and critical damping the hand
-settles at a steady speed of about ``0.31 * offset`` per 50 ms control step, so the tracker
-feeds forward ``~3.2 x`` the reference's per-step displacement and adds a proportional term on
-the tracking error.
+orientation set-point by ``0.5 rad * a[3:6]`` (axis-angle), both in the robot's base frame. The
+single-arm Panda scenes have an unrotated base (base frame = world frame); the two-arm
+"opposed" scenes turn each base by +-90 deg about z, so the tracker rotates its world-frame
+deltas into the arm's base frame. With kp=150 and critical damping the hand settles at a steady
+speed of about ``0.31 * offset`` per 50 ms control step, so the tracker feeds forward ``~3.2 x``
+the reference's per-step displacement and adds a proportional term on the tracking error.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from tsdcore import sim
 
@@ -67,6 +69,12 @@ def gripper_yaw(R_site: np.ndarray) -> float:
     return float(math.atan2(-x[0], x[1]))
 
 
+def interpolate_rotation(R0: np.ndarray, R1: np.ndarray, s: float) -> np.ndarray:
+    """Rotation ``s`` of the way from ``R0`` to ``R1`` along the shortest arc (s in [0, 1])."""
+    step = Rotation.from_matrix(R0.T @ R1).as_rotvec()
+    return R0 @ Rotation.from_rotvec(s * step).as_matrix()
+
+
 def minimum_jerk(u: float) -> float:
     u = min(max(u, 0.0), 1.0)
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
@@ -93,6 +101,11 @@ class Arm:
     def yaw(self) -> float:
         return gripper_yaw(self.mat())
 
+    def base_rotation(self) -> np.ndarray | None:
+        """World-from-base rotation of the arm's robot; None where the base is unrotated."""
+        R = np.asarray(self.env.robots[self.robot].base_ori, dtype=float).reshape(3, 3)
+        return None if np.allclose(R, np.eye(3), atol=1e-9) else R
+
 
 @dataclass
 class Phase:
@@ -100,6 +113,8 @@ class Phase:
 
     target : eef position goal, re-evaluated every step (closed loop on object poses).
     yaw : gripper yaw goal (re-evaluated every step); None keeps the yaw at phase start.
+    orientation : grip-site orientation goal, a world-frame rotation matrix (re-evaluated every
+        step); when given it replaces ``yaw``, and the orientation moves along the shortest arc.
     duration : control steps of the minimum-jerk progress from start to target.
     hold : steps spent at the target after ``duration``.
     grip : gripper command (-1 open, +1 close).
@@ -116,6 +131,7 @@ class Phase:
     duration: int
     grip: float
     yaw: Callable[[], float] | None = None
+    orientation: Callable[[], np.ndarray] | None = None
     hold: int = 0
     bump: np.ndarray = field(default_factory=lambda: np.zeros(3))
     bump2: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -141,6 +157,8 @@ class PhaseTracker:
         self.noise_alpha = noise_alpha
         self.grip = -1.0
         self.yaw_ref: float | None = None  # yaw reference carried over from phase to phase
+        self.R_ref: np.ndarray | None = None  # orientation reference carried over likewise
+        self.base_rotation = arm.base_rotation()
         self._start_phase(0)
 
     @property
@@ -162,6 +180,7 @@ class PhaseTracker:
         self.p0 = self.arm.pos()
         self.yaw0 = self.arm.yaw() if self.yaw_ref is None else self.yaw_ref
         self.yaw_ref = self.yaw0
+        self.R0 = self.arm.mat() if self.R_ref is None else self.R_ref
 
     def _reference(self, ph: Phase, k: int, target: np.ndarray, yaw_target: float) -> tuple[np.ndarray, float]:
         u = min(k / max(ph.duration, 1), 1.0)
@@ -192,13 +211,21 @@ class PhaseTracker:
         pos = self.arm.pos()
         offset = FF_GAIN * (p_next - p_ref) + ph.gain * (p_ref - pos)
         a_pos = offset / sim.OSC_POSITION_SCALE_M
-        R_des = rot_z(yaw_ref) @ R_DOWN
+        if ph.orientation is None:
+            R_des = rot_z(yaw_ref) @ R_DOWN
+        else:  # full orientation: the yaw reference follows it, for a later yaw-only phase
+            u = min(self.k / max(ph.duration, 1), 1.0)
+            R_des = interpolate_rotation(self.R0, np.asarray(ph.orientation(), dtype=float), minimum_jerk(u**ph.warp))
+            self.yaw_ref = gripper_yaw(R_des)
+        self.R_ref = R_des
         err = rotvec(R_des @ self.arm.mat().T)
         a_rot = ph.yaw_gain * err / sim.OSC_ROTATION_SCALE_RAD
         # human-like tremor: low-pass filtered noise
         self.noise_state = self.noise_alpha * self.noise_state + math.sqrt(1 - self.noise_alpha**2) * self.rng.normal(size=6)
         a_pos = a_pos + ph.noise * self.noise_state[:3]
         a_rot = a_rot + 0.3 * ph.noise * self.noise_state[3:]
+        if self.base_rotation is not None:  # world-frame deltas into the arm's base frame
+            a_pos, a_rot = self.base_rotation.T @ a_pos, self.base_rotation.T @ a_rot
         self.grip = ph.grip
         self.k += 1
         return np.concatenate([a_pos, a_rot, [ph.grip]])

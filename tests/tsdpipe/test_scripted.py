@@ -15,7 +15,7 @@ from tsdcore import sim
 from tsdpipe.scripted import NOT_IMPLEMENTED, generate_demos, replay_check
 
 SEED = 7
-TASKS = ["lift", "can", "square"]
+TASKS = ["lift", "can", "square", "transport"]
 REQUIRED_OBS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
 
@@ -94,7 +94,7 @@ def test_replay_on_fresh_env(generated):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", ["lift", "can", "square"])  # transport: test_deterministic (~10 s a demo)
 def test_deterministic_full_rerun(task):
     a, sa = generate_demos(task, 2, SEED + 1, progress=False)
     b, sb = generate_demos(task, 2, SEED + 1, progress=False)

@@ -37,16 +37,12 @@ across demos: the precise segments; transits vary widely: the transitional ones.
 
 Tasks
 -----
-lift, can, square: implemented.  tool_hang and transport: NOT implemented; ``generate_demos``
-raises NotImplementedError with the reason in ``NOT_IMPLEMENTED``:
-
-* tool_hang needs 6-DoF reorientation of grasped objects (frame picked up flat, turned upright and
-  inserted into the stand's mount; tool turned so its hole lines up with the horizontal hook), which
-  a down-pointing yaw-only tracker cannot do.
-* transport is a two-arm sequence with a mid-air handover (the bins are ~0.9 m apart, beyond one
-  arm's reach): lid off, hammer grasp and handover on robot0's side, trash to the trash bin and
-  hammer into the target bin on robot1's side; the 'opposed' bases are rotated +-90 deg about z,
-  so 'base'-frame OSC deltas must also be rotated per arm.
+lift, can, square, transport: implemented (transport: one tracker per arm, world-frame deltas
+rotated into each arm's base frame, a mid-air handover synchronised by phase conditions).
+tool_hang: NOT implemented; ``generate_demos`` raises NotImplementedError with the reason in
+``NOT_IMPLEMENTED``: it needs 6-DoF reorientation of grasped objects (frame picked up flat, turned
+upright and inserted into the stand's mount; tool turned so its hole lines up with the horizontal
+hook) and in-hand pose tracking.
 """
 
 from tsdpipe.scripted.recording import (NOT_IMPLEMENTED, ReplayMismatch, continuation_seed, env_seed, expert_seed,

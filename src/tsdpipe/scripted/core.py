@@ -63,6 +63,11 @@ def yaw_of_mat(R: np.ndarray) -> float:
     return float(math.atan2(R[1, 0], R[0, 0]))
 
 
+def closing_axis(yaw: float) -> np.ndarray:
+    """World direction of the finger closing axis of a down-pointing gripper at ``yaw``."""
+    return np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+
+
 def gripper_yaw(R_site: np.ndarray) -> float:
     """Yaw of the grip site, so that ``R_site ~= rot_z(yaw) @ R_DOWN``."""
     x = R_site[:, 0]

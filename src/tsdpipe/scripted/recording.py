@@ -17,18 +17,7 @@ NOT_IMPLEMENTED: dict[str, str] = {
         "within 5 cm of the base and between its walls); then the tool, also lying flat, must be turned "
         "so that its hole's axis lines up with the horizontal hook, slid onto it and released with no "
         "gripper contact. A reliable expert needs full orientation planning and in-hand pose "
-        "tracking of both objects; not built in this session."
-    ),
-    "transport": (
-        "a coordinated two-arm sequence with a mid-air handover: the start "
-        "bin (y~-0.45) and the target bin (y~+0.45) are ~0.9 m apart, out of one Panda's reach from its "
-        "base (y=-0.81 / +0.81), so robot0 must take the lid off the start bin, grasp the hammer "
-        "(payload), carry it over the gap between the tables and hand it to robot1, which must first "
-        "move the trash cube from the target bin to the trash bin and then drop the hammer into the "
-        "target bin (success: payload touching the target bin's base and trash touching the trash "
-        "bin's base). Also, the 'opposed' robot bases are rotated +-90 deg about z, so OSC 'base'-frame "
-        "deltas must be rotated into each base frame (the single-arm scenes have identity base "
-        "rotation, which the tracker relies on)."
+        "tracking of both objects."
     ),
 }
 

@@ -1,4 +1,5 @@
-"""Task experts: phase lists for Lift, Can (PickPlaceCan) and Square (NutAssemblySquare).
+"""Task experts: phase lists for Lift, Can (PickPlaceCan), Square (NutAssemblySquare) and
+Transport (TwoArmTransport, two arms).
 
 Every expert draws a per-demo "style" (tempo, transit peak speeds, via-point arcs, pauses,
 noise) from its own generator, so transit motion varies widely across demos while the final
@@ -13,6 +14,7 @@ import numpy as np
 
 from tsdpipe.scripted.core import (
     Arm,
+    closing_axis,
     Phase,
     PhaseTracker,
     hover_bump,
@@ -261,5 +263,150 @@ class SquareExpert(Expert):
         self.trackers = [PhaseTracker(arm, phases, rng)]
 
 
+# Transport: the bins' inner half-width and the Panda hand's footprint (half-extents along and
+# across the finger closing axis), in metres, to keep a descending hand clear of the walls.
+BIN_HALF_M = 0.145
+HAND_HALF_WIDTH_M, HAND_HALF_DEPTH_M = 0.105, 0.035
+# Handle grip offsets from the handle's centre (m): the end away from the head, or beside the head.
+HANDLE_END_M, HANDLE_NEAR_HEAD_M = 0.085, 0.045
+
+
+def bin_clearance(point: np.ndarray, closing: np.ndarray, bin_center: np.ndarray) -> float:
+    """Smallest distance (m) from the hand's footprint at ``point`` to a bin's walls (< 0: over one)."""
+    across = np.array([-closing[1], closing[0], 0.0])
+    lo, hi = bin_center[:2] - BIN_HALF_M, bin_center[:2] + BIN_HALF_M
+    corners = [point[:2] + (a * HAND_HALF_WIDTH_M * closing + b * HAND_HALF_DEPTH_M * across)[:2]
+               for a in (-1, 1) for b in (-1, 1)]
+    return float(min(min(*(c - lo), *(hi - c)) for c in corners))
+
+
+class TransportExpert(Expert):
+    """TwoArmTransport, "opposed" Pandas. robot0 lifts the start bin's lid off and sets it on the
+    table, grasps the hammer's handle (the part nearer itself, clear of the bin walls), lifts it
+    and turns it so the handle points at robot1; meanwhile robot1 drops the trash cube into the
+    trash bin. The handover is mid-air above the table's centre line, where each arm reaches
+    equally far: robot1 grasps the handle's other part, robot0 lets go and backs off, robot1
+    carries the hammer over the target bin and lets it down."""
+
+    def __init__(self, env, rng: np.random.Generator):
+        self.env, self.rng = env, rng
+        st = Style(rng)
+        a0, a1 = Arm(env, robot=0), Arm(env, robot=1)
+        group, data, model = env.transport, env.sim.data, env.sim.model
+        handle, head = model.geom_name2id("payload_handle"), model.geom_name2id("payload_head")
+        start_bin = np.array(data.body_xpos[model.body_name2id("transport_start_bin_root")])
+        target_bin, trash_bin = np.array(group.target_bin_pos), np.array(group.trash_bin_pos)
+        trash = lambda: np.array(data.body_xpos[group.trash_body_id])  # noqa: E731
+        lid = lambda: np.array(group.lid_handle_pos)  # noqa: E731
+        memo: dict = {}  # values fixed when a phase starts, and the handover's hand-shake
+
+        def hammer() -> tuple[np.ndarray, np.ndarray]:
+            """Handle centre and its direction toward robot1's side (+y)."""
+            centre = np.array(data.geom_xpos[handle])
+            axis = np.array(data.geom_xmat[handle]).reshape(3, 3)[:, 2]
+            return centre, (axis if axis[1] > 0 else -axis)
+
+        def head_toward_robot1() -> bool:
+            centre, d = hammer()
+            return float(np.dot(np.array(data.geom_xpos[head]) - centre, d)) > 0
+
+        def across_handle() -> float:  # a gripper yaw closing across the handle
+            d = hammer()[1]
+            return math.atan2(d[1], d[0])
+
+        def robot0_offset() -> float:  # along the handle: robot0's part, the hand clear of the walls
+            centre, d = hammer()
+            lo, hi = (-HANDLE_END_M, 0.0) if head_toward_robot1() else (-HANDLE_NEAR_HEAD_M, 0.04)
+            offsets = np.linspace(lo, hi, 18)
+            room = [bin_clearance(centre + o * d, closing_axis(across_handle()), start_bin) for o in offsets]
+            clear = [o for o, r in zip(offsets, room) if r > 0.012]
+            return float(clear[0] if clear else offsets[int(np.argmax(room))])
+
+        robot1_offset = lambda: HANDLE_NEAR_HEAD_M if head_toward_robot1() else HANDLE_END_M  # noqa: E731
+        grip0 = lambda: hammer()[0] + memo["offset0"] * hammer()[1]  # noqa: E731
+        grip1 = lambda: hammer()[0] + robot1_offset() * hammer()[1]  # noqa: E731
+
+        def start_handover() -> None:
+            # turn the handle to point at robot1 (at most 90 deg); centre it on the table's middle
+            d = hammer()[1]
+            turn = wrap(math.pi / 2 - math.atan2(d[1], d[0]))
+            memo["yaw0"] = a0.yaw() + turn
+            memo["hand0"] = np.array([memo["handover_x"], (memo["offset0"] - robot1_offset()) / 2, memo["handover_z"]])
+
+        hover = rng.uniform(0.08, 0.11)
+        memo["handover_x"], memo["handover_z"] = rng.uniform(-0.03, 0.03), rng.uniform(0.98, 1.02)
+        lid0 = lid()
+        lid_drop = np.array([lid0[0] - rng.uniform(0.38, 0.45), lid0[1] + rng.uniform(-0.03, 0.03), lid0[2] + 0.10])
+        over_trash_bin = trash_bin + np.array([*rng.uniform(-0.03, 0.03, size=2), rng.uniform(0.21, 0.25)])  # cube over the walls
+        # robot1 holds the handle ~0.06 m toward itself from the hammer's centre: centre it on the bin
+        place = target_bin + np.array([rng.uniform(-0.02, 0.02), 0.06 + rng.uniform(-0.01, 0.01), 0.0])
+        robot0 = [
+            Phase("reach_lid", lambda: lid() + [0, 0, hover], grip=OPEN, warp=st.warp(), noise=st.noise,
+                  yaw=lambda: nearest_equivalent(math.pi / 2, a0.yaw(), math.pi),  # across the handle bar
+                  duration=transit_duration(rng, np.linalg.norm(lid0 - a0.pos()), st.speed(0.14, 0.22), lo=25, hi=45),
+                  hold=st.pause()),
+            Phase("descend_lid", lid, grip=OPEN, duration=st.steps(16, 24), noise=0.2 * st.noise, gain=1.5),
+            Phase("close_lid", lid, grip=CLOSE, duration=0, hold=rng.integers(7, 10)),
+            Phase("lift_lid", lambda: lid0 + [0, 0, 0.12], grip=CLOSE, duration=st.steps(16, 24), noise=0.5 * st.noise),
+            Phase("move_lid", lambda: lid_drop, grip=CLOSE, warp=st.warp(), noise=st.noise,
+                  duration=transit_duration(rng, 0.42, st.speed(0.14, 0.22), lo=28, hi=45), hold=st.pause(0.3)),
+            Phase("drop_lid", lambda: lid_drop, grip=OPEN, duration=0, hold=rng.integers(14, 18)),
+            Phase("reach_hammer", lambda: grip0() + [0, 0, 0.20], grip=OPEN, yaw=across_handle, warp=st.warp(),
+                  bump=np.array([0, 0, rng.uniform(0.04, 0.08)]), noise=st.noise,
+                  duration=transit_duration(rng, 0.45, st.speed(0.14, 0.22), lo=32, hi=48), hold=st.pause(),
+                  on_start=lambda: memo.__setitem__("offset0", robot0_offset())),
+            Phase("descend_hammer", lambda: grip0() + [0, 0, 0.02], grip=OPEN, yaw=across_handle,
+                  duration=st.steps(24, 32), noise=0.2 * st.noise, gain=1.5),
+            Phase("approach_hammer", lambda: grip0() + [0, 0, -0.003], grip=OPEN, yaw=across_handle,
+                  duration=st.steps(10, 14), hold=rng.integers(1, 4), noise=0.05 * st.noise, gain=1.6),
+            Phase("close_hammer", lambda: grip0() + [0, 0, -0.003], grip=CLOSE, duration=0, hold=rng.integers(9, 12)),
+            Phase("lift_hammer", lambda: memo["up0"], grip=CLOSE, duration=st.steps(20, 28), noise=0.5 * st.noise,
+                  on_start=lambda: memo.__setitem__("up0", a0.pos() + [0, 0, 0.22])),
+            Phase("to_handover", lambda: memo["hand0"], grip=CLOSE, yaw=lambda: memo["yaw0"], warp=st.warp(),
+                  noise=0.5 * st.noise, duration=transit_duration(rng, 0.45, st.speed(0.12, 0.18), lo=38, hi=55),
+                  on_start=start_handover),
+            Phase("offer", lambda: memo["hand0"], grip=CLOSE, duration=0, hold=5,
+                  until=lambda: memo.get("robot1_holds", False), max_wait=400),
+            Phase("let_go", lambda: memo["hand0"], grip=OPEN, duration=0, hold=rng.integers(7, 10)),
+            Phase("back_off", lambda: memo["hand0"] + [0, -0.15, 0.08], grip=OPEN, duration=st.steps(20, 28),
+                  noise=st.noise),
+            Phase("hold", lambda: memo["hand0"] + [0, -0.15, 0.08], grip=OPEN, duration=0, hold=10_000,
+                  noise=0.5 * st.noise),
+        ]
+        robot1 = [
+            Phase("reach_trash", lambda: trash() + [0, 0, hover], grip=OPEN, warp=st.warp(), noise=st.noise,
+                  yaw=lambda: nearest_equivalent(0.0, a1.yaw(), math.pi / 2),
+                  bump=np.array([0, 0, rng.uniform(0.06, 0.10)]),
+                  duration=transit_duration(rng, 0.3, st.speed(0.10, 0.16), lo=35, hi=48), hold=st.pause()),
+            Phase("descend_trash", trash, grip=OPEN, duration=st.steps(16, 24), noise=0.2 * st.noise, gain=1.5),
+            Phase("close_trash", trash, grip=CLOSE, duration=0, hold=rng.integers(7, 10)),
+            Phase("lift_trash", lambda: memo["up1"], grip=CLOSE, duration=st.steps(16, 24), noise=0.5 * st.noise,
+                  on_start=lambda: memo.__setitem__("up1", trash() + [0, 0, 0.20])),
+            Phase("move_trash", lambda: over_trash_bin, grip=CLOSE, warp=st.warp(), noise=st.noise,
+                  duration=transit_duration(rng, 0.4, st.speed(0.14, 0.22), lo=38, hi=52),
+                  until=lambda: np.linalg.norm(a1.pos()[:2] - over_trash_bin[:2]) < 0.03, max_wait=40),
+            Phase("drop_trash", lambda: over_trash_bin, grip=OPEN, duration=0, hold=rng.integers(7, 10)),
+            Phase("to_handover", lambda: np.array([memo["handover_x"], 0.1, memo["handover_z"] + hover]), grip=OPEN,
+                  yaw=lambda: memo.setdefault("yaw1", nearest_equivalent(math.pi / 2, a1.yaw(), math.pi)),
+                  warp=st.warp(), noise=st.noise,
+                  duration=transit_duration(rng, 0.45, st.speed(0.12, 0.18), lo=35, hi=48),
+                  until=lambda: "hand0" in memo and np.linalg.norm(a0.pos() - memo["hand0"]) < 0.02, max_wait=400),
+            Phase("descend_handle", lambda: grip1() + [0, 0, 0.02], grip=OPEN, duration=st.steps(18, 24),
+                  yaw=lambda: nearest_equivalent(across_handle(), a1.yaw(), math.pi), noise=0.2 * st.noise, gain=1.5),
+            Phase("approach_handle", lambda: grip1() + [0, 0, -0.003], grip=OPEN, duration=st.steps(10, 14),
+                  yaw=lambda: nearest_equivalent(across_handle(), a1.yaw(), math.pi), noise=0.05 * st.noise, gain=1.6),
+            Phase("close_handle", lambda: grip1() + [0, 0, -0.003], grip=CLOSE, duration=0, hold=rng.integers(9, 12)),
+            Phase("take", lambda: grip1() + [0, 0, -0.003], grip=CLOSE, duration=0, hold=rng.integers(10, 14),
+                  on_start=lambda: memo.__setitem__("robot1_holds", True)),
+            Phase("carry", lambda: place + [0, 0, 0.20], grip=CLOSE, warp=st.warp(), noise=0.5 * st.noise,
+                  duration=transit_duration(rng, 0.5, st.speed(0.12, 0.18), lo=45, hi=58), hold=st.pause(0.3)),
+            Phase("lower", lambda: place + [0, 0, 0.08], grip=CLOSE, duration=st.steps(18, 24), noise=0.2 * st.noise),
+            Phase("release", lambda: place + [0, 0, 0.08], grip=OPEN, duration=0, hold=rng.integers(9, 12)),
+            Phase("retreat", lambda: place + [0, 0, 0.20], grip=OPEN, duration=st.steps(16, 24), noise=st.noise),
+            Phase("hold", lambda: place + [0, 0, 0.20], grip=OPEN, duration=0, hold=10_000, noise=0.5 * st.noise),
+        ]
+        self.trackers = [PhaseTracker(a0, robot0, rng), PhaseTracker(a1, robot1, rng)]
+
+
 # The tasks with a scripted expert.
-EXPERTS = {"lift": LiftExpert, "can": CanExpert, "square": SquareExpert}
+EXPERTS = {"lift": LiftExpert, "can": CanExpert, "square": SquareExpert, "transport": TransportExpert}

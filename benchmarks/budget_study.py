@@ -87,11 +87,11 @@ def run_cell(task: str, dataset: str, budget: float | None, seed: int, args) -> 
     if result.is_file():
         print(f"[budget] {task} {dataset} {budget} seed {seed}: done, skipped", file=sys.stderr)
         return json.loads(result.read_text())
-    frames = build(task, dataset, budget, cell.parent.parent / f"{dataset}.hdf5",
+    data = cell.parent.parent / f"{dataset}.hdf5"  # one dataset per (budget, name), shared by seeds
+    frames = build(task, dataset, budget, data,
                    Path(str(RESULTS).format(task=task)) if args.results is None else args.results)
     print(f"[budget] {time.strftime('%H:%M:%S')} {task} {dataset} {budget} seed {seed}: training "
           f"({frames['frames']} frames)", file=sys.stderr)
-    data = cell.parent.parent / f"{dataset}.hdf5"
     train_cpu = train(data, cell / "policy", seed, args.train_steps)
     summary, eval_cpu, _ = evaluate_point(cell / "policy" / "policy.pt", data,
                                           cell / f"eval_seed{args.eval_seed}_{args.episodes}.json",

@@ -126,11 +126,8 @@ def write_csv(rows: list[dict], path: Path) -> None:
 
 
 def plot(rows: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    from tsdcore.figure_file import save_png  # sets the Agg backend first
     import matplotlib.pyplot as plt
-
     from tsdpipe.reports import wilson_interval
 
     tasks = list(dict.fromkeys(r["task"] for r in rows))
@@ -179,10 +176,7 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def main(argv=None) -> int:

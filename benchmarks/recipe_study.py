@@ -194,11 +194,8 @@ def evaluate_point(policy: Path, data: Path, out: Path, episodes: int, seed: int
 
 
 def plot(rows: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    from tsdcore.figure_file import save_png  # sets the Agg backend first
     import matplotlib.pyplot as plt
-
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
     if not tasks:
         return
@@ -242,10 +239,7 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     fig.suptitle("Time to success per policy recipe (labels: optimizer steps)", fontsize=10)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def main(argv=None) -> int:

@@ -6,6 +6,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 
 def save(fig, stem: str) -> list[str]:
@@ -20,3 +21,13 @@ def save(fig, stem: str) -> list[str]:
         fig.savefig(path, dpi=150, bbox_inches="tight", metadata=metadata)
     plt.close(fig)
     return paths
+
+
+def save_png(fig, path: str | Path, dpi: int = 130) -> Path:
+    """Save a benchmark's figure as one PNG at ``path`` (parent folders made); return the path."""
+    path = Path(path)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

@@ -49,6 +49,21 @@ def test_the_tracker_tilts_the_gripper_to_a_full_orientation_goal():
     assert np.linalg.norm(arm.pos() - start_pos) < 0.01
 
 
+def test_a_phase_without_an_orientation_goal_keeps_the_last_full_one():
+    # e.g. letting go of a held object: the hand must not turn back to pointing down meanwhile
+    env = sim.make_env(sim.env_args_for("lift"), seed=0)
+    arm = Arm(env)
+    start_pos, start = arm.pos(), arm.mat()
+    goal = _axis_rotation([0, 1, 0], math.radians(40)) @ start
+    tracker = PhaseTracker(arm, [Phase("tilt", lambda: start_pos, duration=40, hold=10, grip=-1.0,
+                                       orientation=lambda: goal),
+                                 Phase("release", lambda: start_pos, duration=0, hold=40, grip=-1.0)],
+                           np.random.default_rng(0))
+    _run(env, [tracker], 90)
+    assert tracker.phase.name == "release"
+    assert _angle_between(arm.mat(), goal) < math.radians(3)
+
+
 def test_each_arm_of_the_opposed_scene_moves_along_world_axes_despite_its_rotated_base():
     env = sim.make_env(sim.env_args_for("transport"), seed=0)
     arms = [Arm(env, robot=0), Arm(env, robot=1)]

@@ -120,6 +120,8 @@ class Phase:
     yaw : gripper yaw goal (re-evaluated every step); None keeps the yaw at phase start.
     orientation : grip-site orientation goal, a world-frame rotation matrix (re-evaluated every
         step); when given it replaces ``yaw``, and the orientation moves along the shortest arc.
+        A later phase with neither ``yaw`` nor ``orientation`` keeps the last orientation reached
+        this way (a held object is let go without turning the hand back to pointing down).
     duration : control steps of the minimum-jerk progress from start to target.
     hold : steps spent at the target after ``duration``.
     grip : gripper command (-1 open, +1 close).
@@ -163,6 +165,7 @@ class PhaseTracker:
         self.grip = -1.0
         self.yaw_ref: float | None = None  # yaw reference carried over from phase to phase
         self.R_ref: np.ndarray | None = None  # orientation reference carried over likewise
+        self.full_orientation = False  # the last orientation goal was a full one (kept by later phases)
         self.base_rotation = arm.base_rotation()
         self._start_phase(0)
 
@@ -216,12 +219,16 @@ class PhaseTracker:
         pos = self.arm.pos()
         offset = FF_GAIN * (p_next - p_ref) + ph.gain * (p_ref - pos)
         a_pos = offset / sim.OSC_POSITION_SCALE_M
-        if ph.orientation is None:
+        if ph.orientation is None and ph.yaw is None and self.full_orientation:
+            R_des = self.R_ref  # after a full-orientation phase, a phase that sets none keeps it
+        elif ph.orientation is None:
             R_des = rot_z(yaw_ref) @ R_DOWN
+            self.full_orientation = False
         else:  # full orientation: the yaw reference follows it, for a later yaw-only phase
             u = min(self.k / max(ph.duration, 1), 1.0)
             R_des = interpolate_rotation(self.R0, np.asarray(ph.orientation(), dtype=float), minimum_jerk(u**ph.warp))
             self.yaw_ref = gripper_yaw(R_des)
+            self.full_orientation = True
         self.R_ref = R_des
         err = rotvec(R_des @ self.arm.mat().T)
         a_rot = ph.yaw_gain * err / sim.OSC_ROTATION_SCALE_RAD

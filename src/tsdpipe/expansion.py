@@ -183,8 +183,6 @@ def record_plan(demo_file: str | Path, task: str, plan: Sequence[Interval], seed
         raise ValueError(f"{demo_file} holds {env_args.get('env_name')} demos, not task {task!r}")
     with robomimic_io.open_file(demo_file) as f:
         _check_scripted(f, demo_file, sorted({names[iv.demo] for iv in plan}, key=robomimic_io.demo_index))
-    if task in scripted.NOT_IMPLEMENTED:
-        raise NotImplementedError(f"scripted expert for {task!r}: {scripted.NOT_IMPLEMENTED[task]}")
     env = sim.make_env(env_args, seed=0)
     segments_out, sources, failed, skipped, deviations = [], [], [], 0, []
     added = steps = 0

@@ -12,10 +12,10 @@ import pytest
 import robosuite
 
 from tsdcore import sim
-from tsdpipe.scripted import NOT_IMPLEMENTED, generate_demos, replay_check
+from tsdpipe.scripted import EXPERTS, generate_demos, replay_check
 
 SEED = 7
-TASKS = ["lift", "can", "square", "transport"]
+TASKS = sorted(sim.TASKS)
 REQUIRED_OBS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
 
@@ -94,7 +94,7 @@ def test_replay_on_fresh_env(generated):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["lift", "can", "square"])  # transport: test_deterministic (~10 s a demo)
+@pytest.mark.parametrize("task", ["lift", "can", "square"])  # transport, tool_hang: test_deterministic
 def test_deterministic_full_rerun(task):
     a, sa = generate_demos(task, 2, SEED + 1, progress=False)
     b, sb = generate_demos(task, 2, SEED + 1, progress=False)
@@ -109,10 +109,8 @@ def test_unknown_task():
         generate_demos("no_such_task", 1, 0, progress=False)
 
 
-@pytest.mark.parametrize("task", sorted(NOT_IMPLEMENTED))
-def test_not_implemented_tasks_raise(task):
-    with pytest.raises(NotImplementedError, match=task):
-        generate_demos(task, 1, 0, progress=False)
+def test_every_task_has_an_expert():
+    assert set(EXPERTS) == set(sim.TASKS)
 
 
 def test_runtime_error_when_attempts_run_out():

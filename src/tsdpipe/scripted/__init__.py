@@ -37,17 +37,15 @@ across demos: the precise segments; transits vary widely: the transitional ones.
 
 Tasks
 -----
-lift, can, square, transport: implemented (transport: one tracker per arm, world-frame deltas
-rotated into each arm's base frame, a mid-air handover synchronised by phase conditions).
-tool_hang: NOT implemented; ``generate_demos`` raises NotImplementedError with the reason in
-``NOT_IMPLEMENTED``: it needs 6-DoF reorientation of grasped objects (frame picked up flat, turned
-upright and inserted into the stand's mount; tool turned so its hole lines up with the horizontal
-hook) and in-hand pose tracking.
+All five (``EXPERTS``): lift, can, square; transport (one tracker per arm, world-frame deltas
+rotated into each arm's base frame, a mid-air handover synchronised by phase conditions);
+tool_hang (full-orientation goals: the frame turned upright and inserted into the stand's mount,
+the tool's ring tilted over the hook's prong; grasped objects steered through their own pose).
 """
 
-from tsdpipe.scripted.recording import (NOT_IMPLEMENTED, ReplayMismatch, continuation_seed, env_seed, expert_seed,
+from tsdpipe.scripted.recording import (ReplayMismatch, continuation_seed, env_seed, expert_seed,
                                         generate_demos, record_demo, record_interval, replay_check)
 from tsdpipe.scripted.tasks import EXPERTS
 
-__all__ = ["generate_demos", "replay_check", "EXPERTS", "NOT_IMPLEMENTED", "record_demo", "record_interval",
+__all__ = ["generate_demos", "replay_check", "EXPERTS", "record_demo", "record_interval",
            "continuation_seed", "env_seed", "expert_seed", "ReplayMismatch"]

@@ -9,19 +9,6 @@ from tsdcore import sim
 from tsdcore.robomimic_io import Demo
 from tsdpipe.scripted.tasks import EXPERTS
 
-NOT_IMPLEMENTED: dict[str, str] = {
-    "tool_hang": (
-        "needs 6-DoF reorientation of grasped objects, which this down-pointing, yaw-only tracker "
-        "does not do: the frame lies flat on the table and must be picked up, turned ~90 deg upright "
-        "and its tip inserted into the stand's mount (success: stand upright within 10 deg, frame tip "
-        "within 5 cm of the base and between its walls); then the tool, also lying flat, must be turned "
-        "so that its hole's axis lines up with the horizontal hook, slid onto it and released with no "
-        "gripper contact. A reliable expert needs full orientation planning and in-hand pose "
-        "tracking of both objects."
-    ),
-}
-
-
 _TASK_SALT = {name: i for i, name in enumerate(sim.TASKS)}
 
 
@@ -136,8 +123,6 @@ def record_interval(env, task: str, demo: Demo, start: int, end: int,
             "re-recording an interval needs a scripted demo (attribute 'expert_seed'): the scripted "
             "expert must be rebuilt to reach the interval's start state; demos from another source "
             "(e.g. downloaded Robomimic human data) cannot be expanded this way")
-    if task not in EXPERTS:
-        raise NotImplementedError(f"scripted expert for {task!r}: {NOT_IMPLEMENTED.get(task, 'not implemented')}")
     if not 0 <= start < end <= demo.num_samples:
         raise ValueError(f"interval [{start}, {end}) is not inside the demo's {demo.num_samples} samples")
     expert, rng, _, obs = _start_expert(env, task, demo.model_file, demo.states[0], int(demo.attrs["expert_seed"]))
@@ -197,11 +182,9 @@ def generate_demos(task: str, n_demos: int, seed: int, *, max_attempts: int | No
 
     Returns the demos and stats ``{task, seed, attempts, successes, success_rate, mean_length,
     lengths}``.  RuntimeError if ``n_demos`` successes are not reached within ``max_attempts``
-    (default ``3 * n_demos + 10``); NotImplementedError for tasks without an expert.
+    (default ``3 * n_demos + 10``).
     """
     sim.task_spec(task)
-    if task not in EXPERTS:
-        raise NotImplementedError(f"scripted expert for {task!r}: {NOT_IMPLEMENTED.get(task, 'not implemented')}")
     if n_demos < 0:
         raise ValueError("n_demos must be >= 0")
     if max_attempts is None:

@@ -9,8 +9,10 @@ approaches (grasp, placement, insertion) are slow and converge tightly on the ob
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from tsdpipe.scripted.core import (
     Arm,
@@ -19,6 +21,7 @@ from tsdpipe.scripted.core import (
     PhaseTracker,
     hover_bump,
     nearest_equivalent,
+    rot_z,
     transit_duration,
     wrap,
     yaw_of_mat,
@@ -408,5 +411,191 @@ class TransportExpert(Expert):
         self.trackers = [PhaseTracker(a0, robot0, rng), PhaseTracker(a1, robot1, rng)]
 
 
+
+
+def held_goal(hand_pos: np.ndarray, hand_mat: np.ndarray, obj_point: np.ndarray, obj_mat: np.ndarray,
+              point_goal: np.ndarray, obj_mat_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand pose that puts a grasped object's point at ``point_goal`` with orientation ``obj_mat_goal``.
+
+    The grasp is taken as rigid at its current relative pose (re-measured every step, so a slip
+    is followed): returns (hand position, hand rotation matrix), both world frame.
+    """
+    hand_mat_goal = obj_mat_goal @ obj_mat.T @ hand_mat
+    offset_in_hand = hand_mat.T @ (hand_pos - obj_point)
+    return point_goal + hand_mat_goal @ offset_in_hand, hand_mat_goal
+
+
+# Tool Hang. The frame stands with its hook arm along +y: the hand holding it then points forward
+# (+x), and the hand threading the tool points back along the arm (-y), the two poses whose joint
+# paths stay inside the Panda's limits (the arm toward the robot leaves no room to thread between
+# the robot's base and the hook). The frame is grasped leaning toward its tip (about joint 5's
+# limit while inserting), lowered a few centimetres into the mount and let go, and drops the rest.
+FRAME_UPRIGHT_YAW = -math.pi / 2
+FRAME_GRASP_LEAN = math.radians(50.0)
+FRAME_INSERT_M = 0.05
+# The ring's opening (1.94 cm across its flats) is 0.1 mm short of the arm with its prong (1.95 cm):
+# tilted by this angle, top toward the rod, the ring passes over the prong while its bottom is still
+# beyond the arm's end, then dips under the arm (windows of about +-1 mm, measured in MuJoCo).
+THREAD_TILT = math.radians(40.0)
+
+
+class ToolHangExpert(Expert):
+    """ToolHang: pick the frame up by its grip (closing across the rod, leaning toward the tip), turn
+    it flat about the vertical, stand it upright with its hook arm along +y, centre its tip over the
+    stand's mount (closed loop on the tip), lower it in and let it drop; then pick the tool up by its
+    grip from above, turn it in front of the hook (ring below the hand, its axis along the arm,
+    tilted), bring the ring beyond the arm's end, over the prong, under the arm and along it, untilt,
+    lower it onto the arm and let go. Held objects are steered through their own pose
+    (:func:`held_goal`), so a grasp that settles or slips is followed."""
+
+    def __init__(self, env, rng: np.random.Generator):
+        self.env, self.rng = env, rng
+        st = Style(rng)
+        arm = Arm(env)
+        data, model, sites = env.sim.data, env.sim.model, env.obj_site_id
+        frame, tool = env.obj_body_id["frame"], env.obj_body_id["tool"]
+        frame_grip_geom, tool_grip_geom = model.geom_name2id("frame_grip_frame"), model.geom_name2id("tool_grip_g0")
+        walls = [model.geom_name2id(f"stand_wall{i}") for i in range(4)]
+        hole_xy = np.mean([data.geom_xpos[g][:2] for g in walls], axis=0)
+        mount_top = float(data.site_xpos[sites["stand_mount_site"]][2])
+        up = np.array([0.0, 0.0, 1.0])
+        frame_mat = lambda: _body_mat(env, frame)  # noqa: E731
+        tool_mat = lambda: _body_mat(env, tool)  # noqa: E731
+        tip = lambda: np.array(data.site_xpos[sites["frame_tip_site"]])  # noqa: E731
+        frame_grip = lambda: np.array(data.geom_xpos[frame_grip_geom])  # noqa: E731
+        tool_grip = lambda: np.array(data.geom_xpos[tool_grip_geom])  # noqa: E731
+        ring = lambda: np.array(data.site_xpos[sites["tool_hole1_center"]])  # noqa: E731
+        hang = lambda: np.array(data.site_xpos[sites["frame_hang_site"]])  # noqa: E731
+        corner = lambda: np.array(data.site_xpos[sites["frame_intersection_site"]])  # noqa: E731
+        hole = lambda height: np.array([*hole_xy, mount_top + height])  # noqa: E731
+        upright = rot_z(FRAME_UPRIGHT_YAW)  # frame local z up, hook arm (local -x) along +y
+        memo: dict = {}
+
+        def frame_grasp_mat() -> np.ndarray:
+            Rf = frame_mat()
+            approach = -math.cos(FRAME_GRASP_LEAN) * up - math.sin(FRAME_GRASP_LEAN) * Rf[:, 2]
+            return np.column_stack([Rf[:, 0], np.cross(approach, Rf[:, 0]), approach])
+
+        def frame_flat_hand() -> np.ndarray:  # the flat frame turned so its local x points as upright
+            lx = frame_mat()[:, 0]
+            turn = math.atan2(upright[1, 0], upright[0, 0]) - math.atan2(lx[1], lx[0])
+            return rot_z(wrap(turn)) @ arm.mat()
+
+        def frame_hand(tip_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return held_goal(arm.pos(), arm.mat(), tip(), frame_mat(), tip_goal, upright)
+
+        def frame_phase(name: str, height: float, duration: int, **kw) -> Phase:
+            return Phase(name, lambda: frame_hand(hole(height))[0], orientation=lambda: frame_hand(hole(height))[1],
+                         grip=CLOSE, duration=duration, **kw)
+
+        def tip_centred() -> bool:
+            tilt = math.degrees(math.acos(min(1.0, frame_mat()[2, 2])))
+            return bool(np.linalg.norm(tip()[:2] - hole_xy) < 0.0015 and tilt < 1.5)
+
+        def tool_grasp_mat() -> np.ndarray:  # from above, closing across the handle
+            Rt = tool_mat()
+            return np.column_stack([-Rt[:, 1], np.cross(-Rt[:, 2], -Rt[:, 1]), -Rt[:, 2]])
+
+        def hook_dir() -> np.ndarray:  # along the hook arm, toward its free end
+            d = hang() - corner()
+            return d / np.linalg.norm(d)
+
+        def ring_mat(tilt: float) -> np.ndarray:
+            # ring axis (tool local z) along the arm, handle (local -x, grip to ring) down; ``tilt``
+            # leans the ring's top toward the rod
+            h = hook_dir()
+            x = up - h[2] * h
+            x /= np.linalg.norm(x)
+            lateral = np.cross(up, h)
+            return Rotation.from_rotvec(-tilt * lateral).as_matrix() @ np.column_stack([x, np.cross(h, x), h])
+
+        def ring_goal(along: float, height: float, front: float = 0.0) -> np.ndarray:
+            # from the arm's end: along it (beyond the end > 0), up, and away from the robot
+            h = hook_dir()
+            return hang() + along * h + height * up - front * np.cross(up, h)
+
+        def ring_phase(name: str, along: float, height: float, tilt: float, duration: int, front: float = 0.0,
+                       **kw) -> Phase:
+            def goal() -> tuple[np.ndarray, np.ndarray]:
+                return held_goal(arm.pos(), arm.mat(), ring(), tool_mat(), ring_goal(along, height, front), ring_mat(tilt))
+            return Phase(name, lambda: goal()[0], orientation=lambda: goal()[1], grip=CLOSE, duration=duration, **kw)
+
+        def ring_at(along: float, height: float, tol: float) -> Callable[[], bool]:
+            def ok() -> bool:
+                axis = abs(float(np.dot(tool_mat()[:, 2], ring_mat(THREAD_TILT)[:, 2])))
+                return bool(np.linalg.norm(ring() - ring_goal(along, height)) < tol
+                            and math.degrees(math.acos(min(1.0, axis))) < 1.5)
+            return ok
+
+        def released_at(key: str) -> np.ndarray:
+            return memo.setdefault(key, arm.pos())
+
+        hover = rng.uniform(0.07, 0.10)
+        start = arm.pos()
+        g0 = frame_grip()
+        bump, bump2 = hover_bump(rng, start, g0 + hover * up, lateral=0.05, up=0.04)
+        grasp_dz = rng.uniform(-0.002, 0.002)
+        grasp = lambda: frame_grip() + np.array([0, 0, grasp_dz])  # noqa: E731
+        lift_to = np.array([*(g0[:2] + rng.uniform(-0.02, 0.02, size=2)), rng.uniform(1.04, 1.08)])
+        stage_out, stage_up = rng.uniform(0.03, 0.045), rng.uniform(0.04, 0.06)  # ring beyond the arm's end
+        # the tool is turned in front of the hook's end (away from the robot), clear of the frame
+        turn_out, turn_up, turn_front = rng.uniform(0.02, 0.05), rng.uniform(0.02, 0.05), rng.uniform(0.14, 0.18)
+        retreat = rng.uniform(0.07, 0.10)
+        phases = [
+            Phase("reach_frame", lambda: frame_grip() - hover * frame_grasp_mat()[:, 2], grip=OPEN,
+                  orientation=frame_grasp_mat,
+                  duration=transit_duration(rng, np.linalg.norm(g0 + hover * up - start), st.speed(0.14, 0.22),
+                                            lo=18, hi=45),
+                  bump=bump, bump2=bump2, warp=st.warp(), hold=st.pause(), noise=st.noise),
+            Phase("descend_frame", lambda: grasp() - 0.02 * frame_grasp_mat()[:, 2], grip=OPEN,
+                  orientation=frame_grasp_mat, duration=st.steps(12, 18), noise=0.3 * st.noise, gain=1.5),
+            Phase("approach_frame", grasp, grip=OPEN, orientation=frame_grasp_mat, duration=st.steps(12, 18),
+                  hold=rng.integers(1, 4), noise=0.1 * st.noise, gain=1.6),
+            Phase("close_frame", grasp, grip=CLOSE, duration=0, hold=rng.integers(8, 11), noise=0.05 * st.noise),
+            Phase("lift_frame", lambda: lift_to, grip=CLOSE, duration=st.steps(16, 24), noise=0.5 * st.noise),
+            Phase("turn_frame", lambda: lift_to, orientation=frame_flat_hand, grip=CLOSE,
+                  duration=st.steps(25, 35), noise=0.5 * st.noise),
+            frame_phase("stand_frame", 0.05, st.steps(40, 55), warp=st.warp(), noise=0.5 * st.noise, hold=st.pause()),
+            frame_phase("align_frame", 0.012, st.steps(16, 24), until=tip_centred, max_wait=40, noise=0.05 * st.noise,
+                        gain=1.2),
+            frame_phase("insert_frame", -FRAME_INSERT_M, st.steps(25, 35), noise=0.05 * st.noise, gain=1.2),
+            Phase("release_frame", lambda: released_at("frame"), grip=OPEN, duration=0, hold=rng.integers(6, 9),
+                  noise=0.05 * st.noise),
+            Phase("back_off", lambda: memo["frame"] - 0.08 * memo["frame_approach"] + 0.02 * up, grip=OPEN,
+                  duration=st.steps(16, 24), on_start=lambda: memo.__setitem__("frame_approach", arm.mat()[:, 2]),
+                  noise=st.noise),
+            Phase("reach_tool", lambda: tool_grip() - hover * tool_grasp_mat()[:, 2], grip=OPEN,
+                  orientation=tool_grasp_mat, warp=st.warp(), noise=st.noise,
+                  duration=transit_duration(rng, 0.3, st.speed(0.14, 0.22), lo=25, hi=45), hold=st.pause()),
+            Phase("descend_tool", lambda: tool_grip() - 0.02 * tool_grasp_mat()[:, 2], grip=OPEN,
+                  orientation=tool_grasp_mat, duration=st.steps(12, 18), noise=0.3 * st.noise, gain=1.5),
+            Phase("approach_tool", tool_grip, grip=OPEN, orientation=tool_grasp_mat, duration=st.steps(12, 18),
+                  hold=rng.integers(1, 4), noise=0.1 * st.noise, gain=1.6),
+            Phase("close_tool", tool_grip, grip=CLOSE, duration=0, hold=rng.integers(8, 11), noise=0.05 * st.noise),
+            Phase("lift_tool", lambda: memo["tool_up"], grip=CLOSE, orientation=tool_grasp_mat,
+                  duration=st.steps(16, 24), noise=0.5 * st.noise,
+                  on_start=lambda: memo.__setitem__("tool_up", arm.pos() + 0.15 * up)),
+            ring_phase("turn_tool", stage_out + turn_out, stage_up + turn_up, THREAD_TILT, st.steps(45, 60),
+                       front=turn_front, warp=st.warp(), noise=0.5 * st.noise),
+            ring_phase("to_hook", stage_out, stage_up, THREAD_TILT, st.steps(30, 40), warp=st.warp(),
+                       noise=0.5 * st.noise, hold=st.pause()),
+            ring_phase("approach_hook", 0.010, 0.0125, THREAD_TILT, st.steps(20, 28), noise=0.1 * st.noise, gain=1.3),
+            ring_phase("align_ring", 0.006, 0.012, THREAD_TILT, st.steps(12, 18), until=ring_at(0.006, 0.012, 0.0008),
+                       max_wait=40, noise=0.02 * st.noise, gain=1.2),
+            ring_phase("over_prong", 0.0, 0.011, THREAD_TILT, st.steps(10, 14), noise=0.02 * st.noise, gain=1.2),
+            ring_phase("dip", -0.006, 0.002, THREAD_TILT, st.steps(10, 14), noise=0.02 * st.noise, gain=1.2),
+            ring_phase("on_arm", -0.012, 0.0, THREAD_TILT, st.steps(8, 12), noise=0.02 * st.noise, gain=1.2),
+            ring_phase("slide", -0.03, 0.0, 0.0, st.steps(18, 26), noise=0.05 * st.noise, gain=1.2),
+            ring_phase("lower_ring", -0.03, -0.004, 0.0, st.steps(8, 12), noise=0.05 * st.noise, gain=1.2),
+            Phase("release_tool", lambda: released_at("tool"), grip=OPEN, duration=0, hold=rng.integers(8, 11),
+                  noise=0.05 * st.noise),
+            Phase("retreat", lambda: memo["tool"] + retreat * hook_dir(), grip=OPEN, duration=st.steps(16, 24),
+                  noise=0.3 * st.noise),
+            Phase("hold", lambda: memo["tool"] + retreat * hook_dir(), grip=OPEN, duration=0, hold=10_000),
+        ]
+        self.trackers = [PhaseTracker(arm, phases, rng)]
+
+
 # The tasks with a scripted expert.
-EXPERTS = {"lift": LiftExpert, "can": CanExpert, "square": SquareExpert, "transport": TransportExpert}
+EXPERTS = {"lift": LiftExpert, "can": CanExpert, "square": SquareExpert, "transport": TransportExpert,
+           "tool_hang": ToolHangExpert}

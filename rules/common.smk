@@ -248,20 +248,31 @@ def eval_targets():
 
 
 def policy_targets():
-    return eval_targets() + [
+    """Evaluations and the tables made from them; none in a run without policies."""
+    evals = eval_targets()
+    if not evals:
+        return []
+    return evals + [
         rules.success_table.output.csv,
         rules.comparisons.output.csv,
     ]
 
 
 def figure_targets():
+    """Success, ablation, expansion and comparison figures (they need policies)."""
+    if not eval_targets():
+        return []
     return [
         path for name in RESULT_FIGURES for path in rules.result_figures.output[name]
     ]
 
 
+def summary_targets():
+    return [rules.summary.output.md] if eval_targets() else []
+
+
 def report_targets():
-    return [rules.summary.output.md, rules.manifest.output.manifest] + figure_targets()
+    return summary_targets() + [rules.manifest.output.manifest] + figure_targets()
 
 
 def manifest_inputs():
@@ -271,6 +282,6 @@ def manifest_inputs():
         + tsd_targets()
         + dataset_targets()
         + policy_targets()
-        + [rules.summary.output.md]
+        + summary_targets()
         + figure_targets()
     )

@@ -1,0 +1,11 @@
+# All five simulated tasks of the paper (Lift, Can, Square, Tool Hang, Transport): demonstrations,
+# TSD, every dataset, the frame table and the TSD figures, without training (a CPU policy is not
+# expected to learn Tool Hang or Transport; README, "Five tasks"). config.yaml is read first; this
+# file sets the tasks, its own output folders and no policies.
+#   make all CONFIG=configs/five_tasks.yaml
+tasks: [lift, can, square, tool_hang, transport]
+results_dir: results/five_tasks
+figures_dir: figures/five_tasks
+
+policy:
+  datasets: []

@@ -3,6 +3,9 @@
 # expected to learn Tool Hang or Transport; README, "Five tasks"). config.yaml is read first; this
 # file sets the tasks, its own output folders and no policies.
 #   make all CONFIG=configs/five_tasks.yaml
+# Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
+# each for Transport and Tool Hang here (README, "Dataset expansion");
+# --config 'datasets={expansion: {held_out_share: 0.2}}' records a fifth of that.
 tasks: [lift, can, square, tool_hang, transport]
 results_dir: results/five_tasks
 figures_dir: figures/five_tasks

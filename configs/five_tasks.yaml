@@ -1,6 +1,6 @@
 # All five simulated tasks of the paper (Lift, Can, Square, Tool Hang, Transport): demonstrations,
 # TSD, every dataset, the frame table and the TSD figures, without training (a CPU policy is not
-# expected to learn Tool Hang or Transport; README, "Five tasks"). config.yaml is read first; this
+# expected to learn Tool Hang or Transport; README, "What runs"). config.yaml is read first; this
 # file sets the tasks, its own output folders and no policies.
 #   make all CONFIG=configs/five_tasks.yaml
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours

@@ -196,6 +196,7 @@ def evaluate_point(policy: Path, data: Path, out: Path, episodes: int, seed: int
 def plot(rows: list[dict], path: Path) -> None:
     from tsdcore.figure_file import save_png  # sets the Agg backend first
     import matplotlib.pyplot as plt
+
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
     if not tasks:
         return

@@ -247,12 +247,16 @@ def eval_targets():
     ]
 
 
+def has_policies():
+    """Whether the run trains any policy (policy.datasets may leave none)."""
+    return bool(eval_targets())
+
+
 def policy_targets():
     """Evaluations and the tables made from them; none in a run without policies."""
-    evals = eval_targets()
-    if not evals:
+    if not has_policies():
         return []
-    return evals + [
+    return eval_targets() + [
         rules.success_table.output.csv,
         rules.comparisons.output.csv,
     ]
@@ -260,7 +264,7 @@ def policy_targets():
 
 def figure_targets():
     """Success, ablation, expansion and comparison figures (they need policies)."""
-    if not eval_targets():
+    if not has_policies():
         return []
     return [
         path for name in RESULT_FIGURES for path in rules.result_figures.output[name]
@@ -268,7 +272,7 @@ def figure_targets():
 
 
 def summary_targets():
-    return [rules.summary.output.md] if eval_targets() else []
+    return [rules.summary.output.md] if has_policies() else []
 
 
 def report_targets():

@@ -124,12 +124,13 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     listed = set(manifest["artifacts"])
     assert "results/smoke/tables/success.csv" in listed and "results/smoke/summary.md" in listed
     for path, entry in manifest["artifacts"].items():
+        assert len(entry["sha256"]) == 64, path
         now = manifest_entry(work / path)
         if "sha256_without_timings" in entry:
             # a run sharing the cache may store its own timings over an equal entry
             assert now.get("sha256_without_timings") == entry["sha256_without_timings"], path
         else:
-            assert len(entry["sha256"]) == 64 and now == entry, path
+            assert now == entry, path
 
 
 # ----------------------------------------------------------------------------------------------

@@ -411,8 +411,6 @@ class TransportExpert(Expert):
         self.trackers = [PhaseTracker(a0, robot0, rng), PhaseTracker(a1, robot1, rng)]
 
 
-
-
 def held_goal(hand_pos: np.ndarray, hand_mat: np.ndarray, obj_point: np.ndarray, obj_mat: np.ndarray,
               point_goal: np.ndarray, obj_mat_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hand pose that puts a grasped object's point at ``point_goal`` with orientation ``obj_mat_goal``.

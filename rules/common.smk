@@ -254,9 +254,10 @@ def has_policies():
 
 def policy_targets():
     """Evaluations and the tables made from them; none in a run without policies."""
-    if not has_policies():
+    evals = eval_targets()
+    if not evals:
         return []
-    return eval_targets() + [
+    return evals + [
         rules.success_table.output.csv,
         rules.comparisons.output.csv,
     ]

@@ -84,8 +84,9 @@ def success_vs_frames(pooled: pd.DataFrame):
 def dataset_bars(pooled: pd.DataFrame, names, title: str):
     """Success (%) of the named datasets side by side per task, with 95% intervals.
 
-    ``names`` in plotting order; those without results are left out. Used for the ablations
-    (:data:`ABLATIONS`) and the dataset expansion (:data:`EXPANSION`).
+    ``names`` in plotting order; those without results are left out, and a run with none of them
+    gets a figure that says so. Used for the ablations (:data:`ABLATIONS`) and the dataset
+    expansion (:data:`EXPANSION`).
     """
     order = [n for n in names if n in set(pooled["dataset"])]
     tasks = sorted(pooled["task"].unique())
@@ -104,7 +105,11 @@ def dataset_bars(pooled: pd.DataFrame, names, title: str):
     ax.set_xticks(np.arange(len(tasks)), tasks)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
-    ax.legend(frameon=False, ncol=len(order), loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    if order:
+        ax.legend(frameon=False, ncol=len(order), loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    else:
+        ax.text(0.5, 0.5, f"none of {', '.join(names)} in this run", transform=ax.transAxes, ha="center",
+                va="center", color="gray")
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()

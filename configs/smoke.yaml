@@ -18,3 +18,4 @@ policy:
   params: {train_steps: 40, batch_size: 32, checkpoint_every: 20, down_dims: [16, 32], log_every: 10}
   episodes: 2
   eval_workers: 1
+  eval_max_steps: 60                              # untrained policies fail anyway: end their episodes early

@@ -63,10 +63,12 @@ rule evaluate_policy:
             default=config["policy"]["episodes"],
         ),
         workers=lookup(dpath="policy/eval_workers", within=config),
+        max_steps=lookup(dpath="policy/eval_max_steps", within=config),
         code=POLICY_CODE,
     shell:
         "python -m policy evaluate --policy {input.policy} --data {input.data} --episodes {params.episodes}"
-        " --seed {params.eval_seed} --workers {params.workers} --tag dataset={params.name}"
+        " --seed {params.eval_seed} --workers {params.workers} --max-steps {params.max_steps}"
+        " --tag dataset={params.name}"
         " --out {output.outcomes} 2> {log}"
 
 

@@ -248,3 +248,11 @@ properties:
         type: integer
         minimum: 1
         default: 2
+      eval_max_steps:
+        description: >
+          Control steps (20 Hz) after which an evaluation episode ends as a failure; 0 = the task's
+          own horizon (src/tsdcore/sim.py, Robomimic's). Part of the result's identity; shorter
+          only to make smoke runs cheap, never for results.
+        type: integer
+        minimum: 0
+        default: 0

@@ -107,8 +107,13 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     assert list(success.columns) == ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
     assert sorted(success["dataset"]) == sorted(names)
     assert (success["success_rate"] == success["successes"] / success["episodes"]).all()
+    horizon = yaml.safe_load(SMOKE_CONFIG.read_text())["policy"]["eval_max_steps"]
+    for row in success.itertuples():
+        outcomes = json.loads((res / row.task / "eval" / row.dataset / f"seed{row.seed}.json").read_text())
+        assert outcomes["max_steps"] == horizon and max(e["steps"] for e in outcomes["per_episode"]) <= horizon
     comparisons = pd.read_csv(res / "tables" / "comparisons.csv")
-    assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == [["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]]
+    pairs = [pair for pair in (["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]) if set(pair) <= set(names)]
+    assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == pairs
     assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
     for figure in sorted((work / "figures" / "smoke").rglob("*")):
         if figure.suffix == ".png":

@@ -2,6 +2,10 @@
 share one SNAKEMAKE_OUTPUT_CACHE: the artifacts do not depend on where the clone or robosuite
 lives, and the concurrent runs leave no corrupted or half-written cache entry.
 
+The clones build two of the smoke run's datasets (B2 and B1: one from the saliency masks, one
+random, and their comparison), which is all the path question needs, at less than half the
+run's cost; every artifact they share with the session's first smoke run must match it.
+
 A full second venv takes minutes and gigabytes to install; what matters here is that the
 robosuite the jobs import (whose asset paths a demo file used to embed) lives at another path.
 So each clone gets a real venv (``python -m venv``) whose site-packages holds its own copy of
@@ -29,6 +33,18 @@ from helpers import copy_repository
 from helpers import check_smoke_outputs, computed
 from tsdcore import integrity
 from tsdcore.integrity import sha256_of
+
+
+CLONE_DATASETS = ("B2", "B1")
+assert set(CLONE_DATASETS) < set(SMOKE_DATASETS)
+
+
+def _summarises_the_datasets(path: str) -> bool:
+    """Tables, summary, manifest and the cross-dataset figures: they differ from the first run's by design."""
+    parts = Path(path).parts
+    return (parts[:3] == ("results", "smoke", "tables")
+            or path in ("results/smoke/summary.md", "results/smoke/manifest.json")
+            or (parts[:2] == ("figures", "smoke") and len(parts) == 3))
 
 
 def _venv_with_own_robosuite(dest: Path) -> Path:
@@ -97,7 +113,8 @@ def test_two_clones_with_their_own_venvs_share_a_cache_at_once_and_match_the_fir
         python = _venv_with_own_robosuite(tmp_path / f"venv_{name}")
         env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache), PYTHONPATH=str(clone / "src"),
                    PATH=f"{python.parent}{os.pathsep}{os.environ.get('PATH', '')}")
-        command = [str(python), "-m", "snakemake", "-j2", "all", "--configfile", str(clone / "configs" / "smoke.yaml")]
+        command = [str(python), "-m", "snakemake", "-j2", "all", "--configfile", str(clone / "configs" / "smoke.yaml"),
+                   "--config", f"datasets={{names: [{', '.join(CLONE_DATASETS)}]}}"]
         log = open(tmp_path / f"{name}.log", "w")
         runs[name] = (clone, subprocess.Popen(command, cwd=clone, env=env, stdout=log, stderr=subprocess.STDOUT), log)
     for name, (clone, proc, log) in runs.items():
@@ -107,13 +124,24 @@ def test_two_clones_with_their_own_venvs_share_a_cache_at_once_and_match_the_fir
 
     entries = _check_cache_entries(cache)
     reference = _artifact_hashes(smoke_first_run["manifest"])
+    first_outputs = smoke_first_run["outputs"]
     stored = {}
     for name, (clone, _, _) in runs.items():
-        check_smoke_outputs(clone, SMOKE_DATASETS)
+        check_smoke_outputs(clone, CLONE_DATASETS)
         manifest = json.loads((clone / "results" / "smoke" / "manifest.json").read_text())
-        assert manifest["config"] == smoke_first_run["manifest"]["config"]
-        assert _artifact_hashes(manifest) == reference, name
-        assert deterministic_outputs(clone) == smoke_first_run["outputs"]
+        assert manifest["config"] == {**smoke_first_run["manifest"]["config"],
+                                      "datasets": {**smoke_first_run["manifest"]["config"]["datasets"],
+                                                   "names": list(CLONE_DATASETS)}}
+        artifacts = _artifact_hashes(manifest)
+        per_artifact = {p: h for p, h in artifacts.items() if not _summarises_the_datasets(p)}
+        assert per_artifact.items() <= reference.items(), name
+        outputs = {p: h for p, h in deterministic_outputs(clone).items() if not _summarises_the_datasets(p)}
+        assert outputs.items() <= first_outputs.items(), name
+        res = "results/smoke/lift"
+        assert {f"{res}/demos.hdf5", f"{res}/saliency.h5"} <= per_artifact.keys() & outputs.keys()
+        for dataset in CLONE_DATASETS:
+            assert f"{res}/eval/{dataset}/seed0.json" in per_artifact
+            assert {f"{res}/datasets/{dataset}.hdf5", f"{res}/policies/{dataset}/seed0/policy.pt"} <= outputs.keys()
         stored[name] = computed((tmp_path / f"{name}.log").read_text())
     # both runs computed the demos (neither found them in the cache), so each stored an entry
     # over the other's: the race this test is about

@@ -25,7 +25,7 @@ from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_co
 
 # Trainings long enough, and evaluations with two workers each, so that both run at once; an
 # evaluation takes one of the three job slots, so a training runs beside it.
-OVERLAP = {"policy": {"params": {"train_steps": 400, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
+OVERLAP = {"policy": {"params": {"train_steps": 200, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
            "datasets": {"names": ["A3", "B2", "B1", "A3_expand_full"]}}
 OVERLAP_ARGS = ["-j3", "--set-threads", "evaluate_policy=1"]
 # (case, whom the signals go to, the signals): Ctrl-C in a terminal signals the whole process
@@ -211,6 +211,8 @@ def test_stop_jobs_on_interrupt_ends_every_descendant_then_hands_the_signal_on(s
         "import signal, subprocess\n"
         "from tsdcore.interrupts import stop_jobs_on_interrupt\n"
         "signal.signal(signal.SIGTERM, lambda *a: print('handed on', flush=True))\n"
+        # Python's own Ctrl-C handler, also where this test runs in the background (SIGINT ignored)
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "stop_jobs_on_interrupt(grace_s=2)\n"
         "job = subprocess.Popen(['/bin/bash', '-c', 'sleep 60 & sleep 60 & trap \"\" TERM; while :; do sleep 0.2; done'])\n"
         "print(job.pid, flush=True)\n"

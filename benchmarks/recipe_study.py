@@ -1,7 +1,7 @@
 """Time-to-success study: B3 success rate against training CPU-seconds, per policy recipe.
 
-For each (task, recipe) one training run of ``train_steps`` optimizer steps on B3 (all 100
-scripted demos, whole trajectories) is stopped at each snapshot step (``policy.train.train``'s
+For each (task, recipe) one training run of ``train_steps`` optimizer steps on B3 (every demo of
+the task's demo file, whole trajectories; 100 scripted demos by default) is stopped at each snapshot step (``policy.train.train``'s
 ``stop_at_step``), its EMA policy evaluated, and resumed bit-exactly. The LR schedule of a run
 is that of its full ``train_steps`` (cosine to 0 at the end), so an early snapshot shows what a
 run of that length *on the way* has reached, not what a shorter run with its own full decay
@@ -23,8 +23,11 @@ panel per task). Runs (checkpoints, snapshots, evaluation JSONs) live in ``--wor
 (default ``.cache/recipe_study``, git-ignored). Rerunning skips every (task, recipe, step)
 already in the CSV with the same recipe fields, ``train_steps``, episodes and evaluation seed.
 
-    python benchmarks/recipe_study.py --tasks can --recipes default,w32,w32_sample,w32_bs128_lr2e-3 \\
-        --snapshots 0.33,0.67,1 --episodes 30
+    python benchmarks/recipe_study.py --tasks can --recipes w32_sample_a4,w32_sample_joints \\
+        --snapshots 0.5,1 --episodes 50
+
+Several processes may share one ``--out`` (e.g. one recipe per core): each new row is merged into
+the CSV as it stands on disk, under a lock.
     python benchmarks/recipe_study.py --plot-only
 """
 
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import fcntl
 import json
 import os
 import re
@@ -62,15 +66,19 @@ RECIPES: dict[str, tuple[dict, int]] = {
     "default": ({}, 4000),
     "w32": ({"down_dims": [32, 64, 128]}, 10000),
     "w32_sample": ({"down_dims": [32, 64, 128], "prediction_type": "sample"}, 10000),
-    "w32_bs128_lr2e-3": ({"down_dims": [32, 64, 128], "batch_size": 128, "lr": 2e-3}, 6000),
-    "w32_a4": ({"down_dims": [32, 64, 128], "n_action_steps": 4}, 10000),
-    "w32_constant": ({"down_dims": [32, 64, 128], "lr_schedule": "constant"}, 10000),
+    # One change each from w32_sample (the pipeline's recipe): batch and LR, action steps, observations.
+    "w32_sample_bs128_lr2e-3": ({"down_dims": [32, 64, 128], "prediction_type": "sample", "batch_size": 128,
+                                 "lr": 2e-3}, 6000),
+    "w32_sample_a4": ({"down_dims": [32, 64, 128], "prediction_type": "sample", "n_action_steps": 4}, 10000),
+    "w32_sample_joints": ({"down_dims": [32, 64, 128], "prediction_type": "sample",
+                           "obs_keys": ["object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos",
+                                        "robot0_joint_pos"]}, 10000),
 }
 # Success floors of issue 12 (pooled over the final runs), drawn for reference.
 FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}
 RECIPE_COLUMNS = ("down_dims", "horizon", "n_action_steps", "batch_size", "lr", "lr_schedule",
                   "prediction_type", "obs_keys")
-COLUMNS = ("task", "recipe", *RECIPE_COLUMNS, "train_steps", "step", "train_cpu_s", "eval_seed",
+COLUMNS = ("task", "demos", "recipe", *RECIPE_COLUMNS, "train_steps", "step", "train_cpu_s", "eval_seed",
            "episodes", "successes", "success_rate", "wilson_low", "wilson_high", "eval_cpu_s", "eval_wall_s")
 
 
@@ -102,7 +110,7 @@ def recipe_row_fields(cfg) -> dict:
 
 
 def point_key(row: dict) -> tuple:
-    return tuple(str(row[k]) for k in ("task", "recipe", *RECIPE_COLUMNS, "train_steps", "step",
+    return tuple(str(row[k]) for k in ("task", "demos", "recipe", *RECIPE_COLUMNS, "train_steps", "step",
                                        "eval_seed", "episodes"))
 
 
@@ -113,31 +121,48 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def write_rows(path: Path, rows: list[dict]) -> None:
+def add_row(path: Path, row: dict) -> list[dict]:
+    """Merge ``row`` into the CSV at ``path`` as it is on disk (replacing its point), under a lock; all rows."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    with path.with_name(path.name + ".lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        rows = [r for r in read_rows(path) if point_key(r) != point_key(row)] + [{k: str(v) for k, v in row.items()}]
+        write_rows(path, rows)
+    return rows
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     with tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
         order = {t: i for i, t in enumerate(TASKS)}
-        for row in sorted(rows, key=lambda r: (order.get(r["task"], 99), r["recipe"], int(r["step"]))):
+        for row in sorted(rows, key=lambda r: (order.get(r["task"], 99), int(r["demos"]), r["recipe"],
+                                              int(r["train_steps"]), int(r["step"]))):
             writer.writerow({k: row[k] for k in COLUMNS})
     os.replace(tmp, path)
 
 
-def build_b3(task: str, work: Path, demos_template: str = DEMOS) -> Path:
-    """B3 of ``task`` (``python -m tsdpipe.datasets build``, default parameters) in ``work``."""
-    out = work / task / "B3.hdf5"
-    if out.is_file():
-        return out
+def build_b3(task: str, work: Path, demos_template: str = DEMOS) -> tuple[Path, int]:
+    """B3 of ``task`` (``python -m tsdpipe.datasets build``, default parameters) and its demo count.
+
+    It lives in ``work/<task>/<demo file's sha256, 12 digits>/``, with the runs trained on it, so
+    another demo file never meets the runs of this one.
+    """
+    from tsdcore.integrity import sha256_of
+    from tsdcore.robomimic_io import list_demos
+
     demos = Path(demos_template.format(task=task))
     if not demos.is_file():
         raise FileNotFoundError(f"{demos}: no demo file for {task}")
+    out = work / task / sha256_of(demos)[:12] / "B3.hdf5"
+    if out.is_file():
+        return out, len(list_demos(out))
     out.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run([sys.executable, "-m", "tsdpipe.datasets", "build", "--task", task, "--name", "B3",
                     "--demos", str(demos), "--out", str(out), "--row", str(out.with_suffix(".json"))],
                    check=True)
-    return out
+    return out, len(list_demos(out))
 
 
 def train_to(cfg, data: Path, run_dir: Path, step: int) -> float:
@@ -197,19 +222,32 @@ def plot(rows: list[dict], path: Path) -> None:
     from tsdcore.figure_file import save_png  # sets the Agg backend first
     import matplotlib.pyplot as plt
 
-    tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
-    if not tasks:
+    # One panel per task and evaluation size (30 and 50 episodes are two rounds of the study).
+    panels = sorted({(r["task"], int(r["episodes"])) for r in rows}, key=lambda p: (TASKS.index(p[0]), p[1]))
+    if not panels:
         return
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.6 * len(tasks), 5.4), squeeze=False)
-    runs = list(dict.fromkeys((r["recipe"], r["train_steps"]) for r in rows))  # one line per run
+    n_cols = min(3, len(panels))
+    n_rows = -(-len(panels) // n_cols)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(6.8 * n_cols, 6.4 * n_rows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+
+    def run_of(row):  # one line per run and evaluation size
+        return row["recipe"], row["train_steps"], row["demos"], row["episodes"]
+
+    runs = list(dict.fromkeys(run_of(r) for r in rows))
+    # One marker per demo count (B3 of 100 scripted demos: circles).
+    demo_counts = sorted({int(r["demos"]) for r in rows}, key=lambda n: (n != 100, n))
+    marker_of = {str(n): "osD^v"[i % 5] for i, n in enumerate(demo_counts)}
     # One colour per recipe in every panel; runs of one recipe with other lengths get other dashes.
     recipes = list(dict.fromkeys(RECIPES)) + [n for n in dict.fromkeys(r["recipe"] for r in rows) if n not in RECIPES]
     colour_of = {name: plt.cm.tab10(i % 10) for i, name in enumerate(recipes)}
-    for ax, task in zip(axes[0], tasks):
+    for ax, (task, n_episodes) in zip(axes.flat, panels):
         drawn: dict[str, int] = {}
         for run in runs:
             name = run[0]
-            pts = sorted((r for r in rows if r["task"] == task and (r["recipe"], r["train_steps"]) == run),
+            pts = sorted((r for r in rows if r["task"] == task and int(r["episodes"]) == n_episodes
+                          and run_of(r) == run),
                          key=lambda r: int(r["step"]))
             if not pts:
                 continue
@@ -218,11 +256,11 @@ def plot(rows: list[dict], path: Path) -> None:
             lo = [y_i - 100 * float(r["wilson_low"]) for y_i, r in zip(y, pts)]
             hi = [100 * float(r["wilson_high"]) - y_i for y_i, r in zip(y, pts)]
             p = pts[0]
-            label = (f"{name}: {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
+            label = (f"{name} ({p['demos']} demos): {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
                      f"to {int(p['train_steps']) / 1000:g}k, {p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
             colour, dashes = colour_of[name], ("-", "--", ":", "-.")[drawn.get(name, 0) % 4]
             drawn[name] = drawn.get(name, 0) + 1
-            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, color=colour, linestyle=dashes, label=label)
+            ax.errorbar(x, y, yerr=[lo, hi], marker=marker_of[p["demos"]], capsize=3, color=colour, linestyle=dashes, label=label)
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
@@ -230,23 +268,21 @@ def plot(rows: list[dict], path: Path) -> None:
             ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
             ax.annotate(f"issue 12 floor {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",
                         xytext=(3, 3), fontsize=7, color="grey")
-        episodes = sorted({int(r["episodes"]) for r in rows if r["task"] == task})
-        ax.set_title(f"{task} B3 (100 demos), {'/'.join(map(str, episodes))} episodes per point, eval seed "
+        ax.set_title(f"Time to success: {task} B3, {n_episodes} episodes per point, eval seed "
                      f"{rows[0]['eval_seed']}", fontsize=9)
-        ax.set_xlabel("training CPU-minutes (1 thread)")
+        ax.set_xlabel("training CPU-minutes (1 thread); point labels: optimizer steps")
         ax.set_ylabel("success rate (%), Wilson 95% interval")
         ax.set_ylim(-3, 103)
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.16))
-    fig.suptitle("Time to success per policy recipe (labels: optimizer steps)", fontsize=10)
     save_png(fig, path)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tasks", default="can", help="comma-separated, from " + ",".join(TASKS))
-    parser.add_argument("--recipes", default="default,w32,w32_sample,w32_bs128_lr2e-3",
+    parser.add_argument("--recipes", default="w32_sample",
                         help="comma-separated, from " + ",".join(RECIPES))
     parser.add_argument("--train-steps", type=int, default=None, help="total steps of every run (default: per recipe)")
     parser.add_argument("--snapshots", default="0.33,0.67,1", help="fractions of train_steps (<= 1) or steps")
@@ -272,10 +308,10 @@ def main(argv=None) -> int:
         raise SystemExit(f"unknown task(s) {unknown} (known: {', '.join(TASKS)})")
     plan = [(t, r, recipe_config(r, args.train_steps)) for t in tasks for r in args.recipes.split(",")]
     for task, name, cfg in plan:
-        data = build_b3(task, args.work, args.demos)
-        run_dir = args.work / task / name / f"steps{cfg.train_steps}"
+        data, n_demos = build_b3(task, args.work, args.demos)
+        run_dir = data.parent / name / f"steps{cfg.train_steps}"
         for step in snapshot_steps(args.snapshots, cfg.train_steps):
-            row = {"task": task, "recipe": name, **recipe_row_fields(cfg), "train_steps": cfg.train_steps,
+            row = {"task": task, "demos": n_demos, "recipe": name, **recipe_row_fields(cfg), "train_steps": cfg.train_steps,
                    "step": step, "eval_seed": args.eval_seed, "episodes": args.episodes}
             if any(point_key(r) == point_key(row) for r in rows):
                 print(f"[study] {task} {name} step {step}: done, skipped", file=sys.stderr)
@@ -292,8 +328,7 @@ def main(argv=None) -> int:
             row.update(train_cpu_s=round(cpu, 1), successes=summary["successes"],
                        success_rate=round(summary["success_rate"], 4), wilson_low=round(low, 4),
                        wilson_high=round(high, 4), eval_cpu_s=round(eval_cpu, 1), eval_wall_s=round(eval_wall, 1))
-            rows = [r for r in rows if point_key(r) != point_key(row)] + [{k: str(v) for k, v in row.items()}]
-            write_rows(csv_path, rows)
+            rows = add_row(csv_path, row)
             plot(rows, png_path)
             print(f"[study] {time.strftime('%H:%M:%S')} {task} {name} step {step}: "
                   f"{summary['successes']}/{summary['episodes']} ({eval_cpu:.0f} eval CPU-s)", file=sys.stderr)

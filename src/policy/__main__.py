@@ -36,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, help="output JSON")
     e.add_argument("--workers", type=int, default=1, help="worker processes")
     e.add_argument("--envs-per-worker", type=int, default=None, help="lockstep envs per worker (default: all of its episodes, at most 32)")
-    e.add_argument("--max-steps", type=int, default=None, help="control steps per episode (default or 0: the task's own)")
+    e.add_argument("--max-steps", type=int, default=None, help="override the task's max steps")
     e.add_argument("--inference-steps", type=int, default=None, help="override DDIM steps")
     e.add_argument("--device", default="auto")
     e.add_argument("--threads", type=int, default=1, help="torch CPU threads per worker")

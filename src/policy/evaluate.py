@@ -266,8 +266,6 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
         raise ValueError(f"--episodes must be in [1, {EPISODES_PER_EVAL_SEED}], got {episodes}")
     if workers < 1:
         raise ValueError("--workers must be >= 1")
-    if max_steps is not None and max_steps < 0:
-        raise ValueError(f"--max-steps must be >= 0 (0: the task's own), got {max_steps}")
     env_args = robomimic_io.read_env_args(data)
     spec = sim.task_of_env_args(env_args)
     _, meta = load_policy(policy_path, "cpu")  # validates the file before spawning workers

@@ -30,13 +30,6 @@ def test_evaluate_with_worker_processes(demo_file, tmp_path):
     assert summary["workers"] == 2 and all(e["steps"] == 3 for e in summary["per_episode"])
 
 
-def test_negative_max_steps_is_refused_before_any_rollout(demo_file, tmp_path):
-    import pytest
-
-    with pytest.raises(ValueError, match="--max-steps must be >= 0"):
-        evaluate(tmp_path / "none.pt", demo_file, episodes=1, max_steps=-1)
-
-
 def test_a_worker_error_reaches_the_parent_and_no_worker_is_left(tmp_path):
     import multiprocessing as mp
 

@@ -1,8 +1,8 @@
 """Time-to-success study: B3 success rate against training CPU-seconds, per policy recipe.
 
-For each (task, recipe) one training run of ``train_steps`` optimizer steps on B3 (every demo of
-the task's demo file, whole trajectories; 100 scripted demos by default) is stopped at each snapshot step (``policy.train.train``'s
-``stop_at_step``), its EMA policy evaluated, and resumed bit-exactly. The LR schedule of a run
+For each (task, recipe) one training run of ``train_steps`` optimizer steps on B3 (every demo
+of the task's demo file, whole trajectories; 100 scripted demos by default) is stopped at each
+snapshot step (``policy.train.train``'s ``stop_at_step``), its EMA policy evaluated, and resumed bit-exactly. The LR schedule of a run
 is that of its full ``train_steps`` (cosine to 0 at the end), so an early snapshot shows what a
 run of that length *on the way* has reached, not what a shorter run with its own full decay
 would reach; the last point of each run is a fully annealed one.
@@ -17,17 +17,16 @@ i.e. episode ``i`` starts from the scene of ``sim.make_env(seed=10_000 + i + 100
 pipeline's tables use evaluation seeds 0-9 only, so the recipe is not tuned on their episodes.
 
 Outputs (``--out``, default ``benchmarks/results/``): ``recipe_study.csv`` (one row per
-(task, recipe, step): recipe fields, train_cpu_s, episodes, successes, success_rate, Wilson 95%
-interval) and ``recipe_study.png`` (success vs training CPU-minutes, one line per recipe, one
-panel per task). Runs (checkpoints, snapshots, evaluation JSONs) live in ``--work``
-(default ``.cache/recipe_study``, git-ignored). Rerunning skips every (task, recipe, step)
-already in the CSV with the same recipe fields, ``train_steps``, episodes and evaluation seed.
+(task, demo count, recipe, step): recipe fields, train_cpu_s, episodes, successes, success_rate,
+Wilson 95% interval) and ``recipe_study.png`` (success vs training CPU-minutes, one line per run,
+one panel per task and episode count). Runs (checkpoints, snapshots, evaluation JSONs) live in
+``--work`` (default ``.cache/recipe_study``, git-ignored). Rerunning skips every point already in
+the CSV with the same demo count, recipe fields, ``train_steps``, episodes and evaluation seed.
+Several processes may share one ``--out`` (e.g. one recipe per core): each new row is merged into
+the CSV as it stands on disk, under a lock.
 
     python benchmarks/recipe_study.py --tasks can --recipes w32_sample_a4,w32_sample_joints \\
         --snapshots 0.5,1 --episodes 50
-
-Several processes may share one ``--out`` (e.g. one recipe per core): each new row is merged into
-the CSV as it stands on disk, under a lock.
     python benchmarks/recipe_study.py --plot-only
 """
 

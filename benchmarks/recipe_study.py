@@ -2,10 +2,11 @@
 
 For each (task, recipe) one training run of ``train_steps`` optimizer steps on B3 (every demo
 of the task's demo file, whole trajectories; 100 scripted demos by default) is stopped at each
-snapshot step (``policy.train.train``'s ``stop_at_step``), its EMA policy evaluated, and resumed bit-exactly. The LR schedule of a run
-is that of its full ``train_steps`` (cosine to 0 at the end), so an early snapshot shows what a
-run of that length *on the way* has reached, not what a shorter run with its own full decay
-would reach; the last point of each run is a fully annealed one.
+snapshot step (``policy.train.train``'s ``stop_at_step``), its EMA policy evaluated, and resumed
+bit-exactly. The LR schedule of a run is that of its full ``train_steps`` (cosine to 0 at the
+end), so an early snapshot shows what a run of that length *on the way* has reached, not what a
+shorter run with its own full decay would reach; the last point of each run is a fully annealed
+one.
 
 Cost axis: process CPU-seconds of the training (``time.process_time`` around each training
 segment, one torch thread, data loading included, summed over segments), not wall time: the
@@ -255,11 +256,13 @@ def plot(rows: list[dict], path: Path) -> None:
             lo = [y_i - 100 * float(r["wilson_low"]) for y_i, r in zip(y, pts)]
             hi = [100 * float(r["wilson_high"]) - y_i for y_i, r in zip(y, pts)]
             p = pts[0]
-            label = (f"{name} ({p['demos']} demos): {p['down_dims']}, bs {p['batch_size']}, lr {float(p['lr']):g} {p['lr_schedule']} "
-                     f"to {int(p['train_steps']) / 1000:g}k, {p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
+            label = (f"{name} ({p['demos']} demos): {p['down_dims']}, bs {p['batch_size']}, "
+                     f"lr {float(p['lr']):g} {p['lr_schedule']} to {int(p['train_steps']) / 1000:g}k, "
+                     f"{p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
             colour, dashes = colour_of[name], ("-", "--", ":", "-.")[drawn.get(name, 0) % 4]
             drawn[name] = drawn.get(name, 0) + 1
-            ax.errorbar(x, y, yerr=[lo, hi], marker=marker_of[p["demos"]], capsize=3, color=colour, linestyle=dashes, label=label)
+            ax.errorbar(x, y, yerr=[lo, hi], marker=marker_of[p["demos"]], capsize=3, color=colour,
+                        linestyle=dashes, label=label)
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
@@ -306,12 +309,14 @@ def main(argv=None) -> int:
     if unknown:
         raise SystemExit(f"unknown task(s) {unknown} (known: {', '.join(TASKS)})")
     plan = [(t, r, recipe_config(r, args.train_steps)) for t in tasks for r in args.recipes.split(",")]
+    b3 = {task: build_b3(task, args.work, args.demos) for task in tasks}  # (path, demo count)
     for task, name, cfg in plan:
-        data, n_demos = build_b3(task, args.work, args.demos)
+        data, n_demos = b3[task]
         run_dir = data.parent / name / f"steps{cfg.train_steps}"
         for step in snapshot_steps(args.snapshots, cfg.train_steps):
-            row = {"task": task, "demos": n_demos, "recipe": name, **recipe_row_fields(cfg), "train_steps": cfg.train_steps,
-                   "step": step, "eval_seed": args.eval_seed, "episodes": args.episodes}
+            row = {"task": task, "demos": n_demos, "recipe": name, **recipe_row_fields(cfg),
+                   "train_steps": cfg.train_steps, "step": step, "eval_seed": args.eval_seed,
+                   "episodes": args.episodes}
             if any(point_key(r) == point_key(row) for r in rows):
                 print(f"[study] {task} {name} step {step}: done, skipped", file=sys.stderr)
                 continue

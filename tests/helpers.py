@@ -52,7 +52,9 @@ def run_snakemake(workdir: Path, *args: str, cache_dir: Path | None = None, chec
 
 SMOKE_CONFIG = REPO / "configs" / "smoke.yaml"
 
-SMOKE_DATASETS = tuple(yaml.safe_load(SMOKE_CONFIG.read_text())["datasets"]["names"])
+_SMOKE = yaml.safe_load(SMOKE_CONFIG.read_text())
+SMOKE_DATASETS = tuple(_SMOKE["datasets"]["names"])
+SMOKE_EVAL_MAX_STEPS = _SMOKE["policy"]["eval_max_steps"]
 
 
 def smoke_command(workdir: Path) -> list[str]:
@@ -107,10 +109,10 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     assert list(success.columns) == ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
     assert sorted(success["dataset"]) == sorted(names)
     assert (success["success_rate"] == success["successes"] / success["episodes"]).all()
-    horizon = yaml.safe_load(SMOKE_CONFIG.read_text())["policy"]["eval_max_steps"]
     for row in success.itertuples():
         outcomes = json.loads((res / row.task / "eval" / row.dataset / f"seed{row.seed}.json").read_text())
-        assert outcomes["max_steps"] == horizon and max(e["steps"] for e in outcomes["per_episode"]) <= horizon
+        assert outcomes["max_steps"] == SMOKE_EVAL_MAX_STEPS
+        assert max(e["steps"] for e in outcomes["per_episode"]) <= SMOKE_EVAL_MAX_STEPS
     comparisons = pd.read_csv(res / "tables" / "comparisons.csv")
     pairs = [pair for pair in (["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]) if set(pair) <= set(names)]
     assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == pairs

@@ -186,7 +186,7 @@ def policy_seeds(name):
 
 
 def policy_options(task):
-    """`--set key=value` options of `python -m policy train`: policy.params, then the task's."""
+    """`--set key=value` options of `python -m policy.train_cli`: policy.params, then the task's."""
     task_params = lookup(dpath=f"policy/tasks/{task}/params", within=config, default={})
     return " ".join(set_options({**config["policy"]["params"], **task_params}))
 

@@ -1,6 +1,8 @@
 # Stages 4-5: a Diffusion Policy per (task, dataset, seed), evaluated by robosuite rollouts.
 
-POLICY_CODE = code_digest("policy")
+# Separate keys: an edit to the evaluation code leaves trained policies cached.
+TRAIN_CODE = code_digest("policy.train_cli")
+EVALUATE_CODE = code_digest("policy.evaluate_cli")
 
 
 rule train_policy:
@@ -28,9 +30,9 @@ rule train_policy:
         seed="{seed}",
         options=lambda wildcards: policy_options(wildcards.task),
         out_dir=lambda wildcards, output: os.path.dirname(output.policy),
-        code=POLICY_CODE,
+        code=TRAIN_CODE,
     shell:
-        "python -m policy train --data {input.data} --out {params.out_dir} --auto-resume --no-progress"
+        "python -m policy.train_cli --data {input.data} --out {params.out_dir} --auto-resume --no-progress"
         " --set seed={params.seed} --set num_threads={threads} {params.options} 2> {log}"
 
 
@@ -64,9 +66,9 @@ rule evaluate_policy:
         ),
         workers=lookup(dpath="policy/eval_workers", within=config),
         max_steps=lookup(dpath="policy/eval_max_steps", within=config),
-        code=POLICY_CODE,
+        code=EVALUATE_CODE,
     shell:
-        "python -m policy evaluate --policy {input.policy} --data {input.data} --episodes {params.episodes}"
+        "python -m policy.evaluate_cli --policy {input.policy} --data {input.data} --episodes {params.episodes}"
         " --seed {params.eval_seed} --workers {params.workers} --max-steps {params.max_steps}"
         " --tag dataset={params.name}"
         " --out {output.outcomes} 2> {log}"

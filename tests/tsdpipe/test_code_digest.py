@@ -138,6 +138,10 @@ def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_
     assert not any(p.is_relative_to(src / "policy") for p in needs["demos"] | needs["dataset"])
     assert not any(p.is_relative_to(src / "tsd") for p in needs["dataset"] | needs["expansion_datasets"])
     assert src / "tsdcore" / "saliency_file.py" in needs["dataset"]
+    # a training's key leaves out the evaluation code, an evaluation's the training loop
+    assert src / "policy" / "evaluate.py" not in needs["train_policy"]
+    assert src / "policy" / "train.py" not in needs["evaluate_policy"]
+    assert src / "policy" / "model.py" in needs["train_policy"] & needs["evaluate_policy"]
 
     lock = clone / "requirements.lock"
     lock.write_text(lock.read_text() + "# probe\n")

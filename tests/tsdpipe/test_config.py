@@ -89,8 +89,8 @@ def test_per_task_settings_and_per_dataset_seeds_reach_the_commands(tmp_path, sn
     proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
                          "--config", f"policy={policy}")
     lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
-    trains = [line for line in lines if line.startswith("python -m policy train")]
-    evals = [line for line in lines if line.startswith("python -m policy evaluate")]
+    trains = [line for line in lines if line.startswith("python -m policy.train_cli")]
+    evals = [line for line in lines if line.startswith("python -m policy.evaluate_cli")]
     b2 = sorted(line.split("--set seed=")[1].split()[0] for line in trains if "/B2/" in line)
     assert b2 == ["0", "1", "2"]
     assert sum("/B1/" in line for line in trains) == 1  # datasets not named keep policy.seeds
@@ -115,7 +115,7 @@ def test_policy_datasets_limit_the_trainings_not_the_datasets(tmp_path, snakemak
         proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
                              "--config", f"policy={policy}")
         lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
-        trained = {line.split("/policies/")[1].split("/")[0] for line in lines if line.startswith("python -m policy train")}
+        trained = {line.split("/policies/")[1].split("/")[0] for line in lines if line.startswith("python -m policy.train_cli")}
         built = {line.split("--name ")[1].split()[0] for line in lines if line.startswith("python -m tsdpipe.datasets build")}
         return trained, built
 

@@ -72,13 +72,23 @@ def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
             return ""
 
     lines = {p.pid: cmdline(p) for p in procs}
-    training = any("-m policy train" in c for c in lines.values())
-    evaluations = [p for p in procs if "-m policy evaluate" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
+    training = any("-m policy.train_cli" in c for c in lines.values())
+    evaluations = [p for p in procs if "-m policy.evaluate_cli" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
     try:  # the pool's workers (not its resource tracker)
         with_workers = any(sum("spawn_main" in cmdline(c) for c in p.children()) >= 2 for p in evaluations)
     except psutil.Error:
         with_workers = False
     return training and with_workers
+
+
+def _describe(pids: list[int]) -> list[str]:
+    """``pid: command line`` of each process, for a failure message."""
+    def line(pid):
+        try:
+            return f"{pid}: {' '.join(psutil.Process(pid).cmdline())[:200]}"
+        except psutil.Error:
+            return f"{pid}: (ended)"
+    return [line(pid) for pid in pids]
 
 
 def _copy_cache(source: Path, dest: Path) -> Path:
@@ -110,7 +120,8 @@ def _interrupt(case: str, target: str, signals: list, command: list[str], work: 
 
         while left() and time.monotonic() - signalled < 10:
             time.sleep(0.1)
-        assert left() == [], f"{case}: processes {left()} of the run left 10 s after the signal\n{log.read_text()[-3000:]}"
+        assert left() == [], (f"{case}: processes of the run left 10 s after the signal: {_describe(left())}\n"
+                              f"{log.read_text()[-3000:]}")
         print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
         assert run.wait(timeout=1) != 0
     finally:

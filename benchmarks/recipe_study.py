@@ -73,6 +73,8 @@ RECIPES: dict[str, tuple[dict, int]] = {
     "w32_sample_joints": ({"down_dims": [32, 64, 128], "prediction_type": "sample",
                            "obs_keys": ["object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos",
                                         "robot0_joint_pos"]}, 10000),
+    # Twice the width of w32_sample for as many steps: about 2.2x its training CPU.
+    "w64_sample": ({"prediction_type": "sample"}, 10000),
 }
 # Success floors of issue 12 (pooled over the final runs), drawn for reference.
 FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}

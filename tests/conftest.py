@@ -12,6 +12,16 @@ from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+@pytest.fixture(autouse=True)
+def _own_output_cache(tmp_path_factory, monkeypatch):
+    """Snakemake runs of a test that names no cache get an empty one of their own.
+
+    Never the clone's ``.cache/snakemake``: a developer's filled cache would turn the tests' jobs
+    into cache hits (a test of a failing job then sees no job run), and tests would write into it.
+    """
+    monkeypatch.setenv("SNAKEMAKE_OUTPUT_CACHE", str(tmp_path_factory.mktemp("output_cache")))
+
+
 @pytest.fixture
 def snakemake_run():
     return run_snakemake

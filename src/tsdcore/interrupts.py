@@ -13,7 +13,9 @@ processes) run on as orphans. Two pieces close that gap:
   it had just handed over can start after the signal; from the first signal on, a watcher
   thread therefore stops every new process of the run as soon as it appears. A repeated
   Ctrl-C is not passed on: Snakemake is already shutting down, and a second
-  KeyboardInterrupt would cut its cleanup short.
+  KeyboardInterrupt would cut its cleanup short. Snakemake's SIGTERM handler is run in a thread
+  of its own: it takes the scheduler's non-reentrant lock, and run inside the signal handler it
+  hangs Snakemake for good whenever SIGTERM arrives while the main thread holds that lock.
 - :func:`die_with_parent`, run at the start of a worker process, makes the kernel end the
   worker when the process that started it ends, however it ends (even by SIGKILL).
 
@@ -90,8 +92,14 @@ def stop_jobs_on_interrupt(grace_s: float = GRACE_S, poll_s: float = WATCH_POLL_
         handle = previous[signum]
         if repeated and signum == signal.SIGINT:
             return  # Snakemake is already shutting down: a second KeyboardInterrupt would cut it short
-        if callable(handle):
-            handle(signum, frame)
+        if handle is signal.default_int_handler:
+            handle(signum, frame)  # raises KeyboardInterrupt, which must happen here, in the main thread
+        elif callable(handle):
+            # Snakemake's SIGTERM handler takes its scheduler's lock (a threading.Lock): called here it
+            # deadlocks whenever the signal lands while the main thread holds that lock. A thread of
+            # its own waits for the lock instead.
+            threading.Thread(target=handle, args=(signum, frame), name=f"{signal.Signals(signum).name}-handler",
+                             daemon=True).start()
         elif handle == signal.SIG_DFL:
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)

@@ -2,8 +2,8 @@
 
 The run is signalled while a training and an evaluation with two spawned workers are both
 running (the smoke configuration with longer trainings and evaluations, so that they overlap).
-Each case starts from the same state; after the signal every process of the run is gone within
-10 s and nothing is half-written; after the two-signal cases the next run completes, with
+Each case starts from the same state; after the signal every job process of the run is gone
+within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal cases the next run completes, with
 outputs bit-identical to an uninterrupted run of the same configuration.
 """
 
@@ -37,6 +37,10 @@ CASES = [("Ctrl-C", "group", [signal.SIGINT]),
 # The rerun is checked after the two-signal cases: the second signal cuts Snakemake's own
 # clean-up short, so they leave the most to take over (a run takes about a minute).
 RERUN_CASES = {"Ctrl-C twice", "SIGINT, then SIGTERM"}
+# Seconds after the first signal by which every job process must have ended (a smoke training
+# left running would take longer to finish by itself), and Snakemake's own process.
+JOBS_END_S = 10
+SNAKEMAKE_END_S = 60
 
 
 def _env(cache: Path) -> dict:
@@ -115,15 +119,24 @@ def _interrupt(case: str, target: str, signals: list, command: list[str], work: 
                 time.sleep(0.5)
             os.killpg(run.pid, sig) if target == "group" else os.kill(run.pid, sig)
 
-        def left():  # Snakemake, what it had started, and anything else working in the run's folder
-            return sorted({p.pid for p in tree if _alive(p)} | {p.pid for p in _processes_in(work)})
+        def jobs_left():  # what Snakemake had started, and anything else working in the run's folder
+            return sorted(({p.pid for p in tree if _alive(p)} | {p.pid for p in _processes_in(work)}) - {run.pid})
 
-        while left() and time.monotonic() - signalled < 10:
+        while jobs_left() and time.monotonic() - signalled < JOBS_END_S:
             time.sleep(0.1)
-        assert left() == [], (f"{case}: processes of the run left 10 s after the signal: {_describe(left())}\n"
-                              f"{log.read_text()[-3000:]}")
-        print(f"{case}: every process of the run ended {time.monotonic() - signalled:.1f} s after the first signal")
-        assert run.wait(timeout=1) != 0
+        assert jobs_left() == [], (f"{case}: processes of the run left {JOBS_END_S} s after the signal: "
+                                   f"{_describe(jobs_left())}\n{log.read_text()[-3000:]}")
+        jobs_ended = time.monotonic() - signalled
+        # Snakemake itself may take longer on a loaded machine (its clean-up, its timer threads)
+        try:
+            returncode = run.wait(timeout=SNAKEMAKE_END_S)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{case}: Snakemake still running {SNAKEMAKE_END_S} s after the signal "
+                                 f"(its jobs had ended)\n{log.read_text()[-3000:]}") from None
+        print(f"{case}: every job of the run ended {jobs_ended:.1f} s after the first signal, Snakemake "
+              f"{time.monotonic() - signalled:.1f} s")
+        assert returncode != 0
+        assert _processes_in(work) == [], f"{case}: {_describe([p.pid for p in _processes_in(work)])} outlived Snakemake"
     finally:
         for proc in _processes_in(work):
             try:
@@ -245,6 +258,29 @@ def test_stop_jobs_on_interrupt_ends_every_descendant_then_hands_the_signal_on(s
     assert alive == []
     assert main.stdout.readline().split() == ["job", "ended", str(-signal.SIGKILL)]
     main.wait(timeout=5)
+
+
+def test_a_sigterm_handler_that_takes_a_lock_held_by_the_main_thread_does_not_hang_it():
+    # Snakemake's SIGTERM handler takes its scheduler's threading.Lock, which the main thread holds
+    # while it selects jobs; run inside the signal handler, it would wait for itself forever
+    main = _python(
+        "import signal, threading, time\n"
+        "from tsdcore.interrupts import stop_jobs_on_interrupt\n"
+        "lock, handled = threading.Lock(), threading.Event()\n"
+        "def scheduler_handler(*args):\n"
+        "    with lock:\n"
+        "        handled.set()\n"
+        "signal.signal(signal.SIGTERM, scheduler_handler)\n"
+        "stop_jobs_on_interrupt(grace_s=1)\n"
+        "with lock:\n"
+        "    print('holding the lock', flush=True)\n"
+        "    time.sleep(1)  # SIGTERM lands here\n"
+        "print('released', flush=True)\n"
+        "print('handed on' if handled.wait(5) else 'not handed on', flush=True)\n")
+    assert main.stdout.readline().strip() == "holding the lock"
+    main.send_signal(signal.SIGTERM)
+    out, _ = main.communicate(timeout=10)  # subprocess.TimeoutExpired: the handler deadlocked
+    assert out.split("\n")[:2] == ["released", "handed on"]
 
 
 def test_a_job_started_after_the_signal_is_stopped_too():

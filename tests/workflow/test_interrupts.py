@@ -3,8 +3,9 @@
 The run is signalled while a training and an evaluation with two spawned workers are both
 running (the smoke configuration with longer trainings and evaluations, so that they overlap).
 Each case starts from the same state; after the signal every job process of the run is gone
-within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal cases the next run completes, with
-outputs bit-identical to an uninterrupted run of the same configuration.
+within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal
+cases the next run completes, with outputs bit-identical to an uninterrupted run of the same
+configuration.
 """
 
 from __future__ import annotations
@@ -68,18 +69,20 @@ def _processes_in(work: Path) -> list[psutil.Process]:
     return found
 
 
-def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
-    def cmdline(p):
-        try:
-            return " ".join(p.cmdline())
-        except psutil.Error:
-            return ""
+def _cmdline(proc: psutil.Process) -> str:
+    """The process's command line, "" if it has ended."""
+    try:
+        return " ".join(proc.cmdline())
+    except psutil.Error:
+        return ""
 
-    lines = {p.pid: cmdline(p) for p in procs}
+
+def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
+    lines = {p.pid: _cmdline(p) for p in procs}
     training = any("-m policy.train_cli" in c for c in lines.values())
     evaluations = [p for p in procs if "-m policy.evaluate_cli" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
     try:  # the pool's workers (not its resource tracker)
-        with_workers = any(sum("spawn_main" in cmdline(c) for c in p.children()) >= 2 for p in evaluations)
+        with_workers = any(sum("spawn_main" in _cmdline(c) for c in p.children()) >= 2 for p in evaluations)
     except psutil.Error:
         with_workers = False
     return training and with_workers
@@ -87,12 +90,13 @@ def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
 
 def _describe(pids: list[int]) -> list[str]:
     """``pid: command line`` of each process, for a failure message."""
-    def line(pid):
+    described = []
+    for pid in pids:
         try:
-            return f"{pid}: {' '.join(psutil.Process(pid).cmdline())[:200]}"
+            described.append(f"{pid}: {_cmdline(psutil.Process(pid))[:200] or '(ended)'}")
         except psutil.Error:
-            return f"{pid}: (ended)"
-    return [line(pid) for pid in pids]
+            described.append(f"{pid}: (ended)")
+    return described
 
 
 def _copy_cache(source: Path, dest: Path) -> Path:
@@ -136,7 +140,8 @@ def _interrupt(case: str, target: str, signals: list, command: list[str], work: 
         print(f"{case}: every job of the run ended {jobs_ended:.1f} s after the first signal, Snakemake "
               f"{time.monotonic() - signalled:.1f} s")
         assert returncode != 0
-        assert _processes_in(work) == [], f"{case}: {_describe([p.pid for p in _processes_in(work)])} outlived Snakemake"
+        outlived = [p.pid for p in _processes_in(work)]
+        assert outlived == [], f"{case}: {_describe(outlived)} outlived Snakemake"
     finally:
         for proc in _processes_in(work):
             try:

@@ -84,6 +84,45 @@ def _pooled(outcomes: np.ndarray, weights: np.ndarray, rng: np.random.Generator)
     return np.take_along_axis(per_seed, drawn, axis=1).mean(axis=1)
 
 
+def projected_half_width(a: np.ndarray, b: np.ndarray, n_seeds: int, n_episodes: int, repeats: int = 20,
+                         n_bootstrap: int = 2000, seed: int = BOOTSTRAP_SEED) -> float:
+    """Expected half-width of :func:`paired_bootstrap`'s 95% interval for a planned experiment.
+
+    Projected from measured outcomes: each repeat builds an experiment of ``n_seeds`` training
+    seeds per dataset and ``n_episodes`` shared initial states by drawing, with replacement,
+    rows of ``a`` and of ``b`` (independently: separate trainings) and columns (shared: the
+    pairing) from what was measured, and runs :func:`paired_bootstrap` on it.
+
+    Parameters
+    ----------
+    a, b : (seeds, episodes) 0/1 outcomes measured on the same episodes.
+    n_seeds : training seeds per dataset of the planned experiment.
+    n_episodes : evaluation episodes per seed, shared by both datasets.
+    repeats : planned experiments drawn; the result is their mean half-width.
+    n_bootstrap, seed : replicates of each interval; seed of all draws.
+
+    Returns
+    -------
+    Mean half-width as a fraction (multiply by 100 for percentage points). A plug-in projection:
+    it assumes new seeds and initial states vary as the measured ones do, and from few measured
+    seeds it understates their spread somewhat (k draws carry k - 1 degrees of freedom).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:
+        raise ValueError(f"outcomes must be (seeds, episodes) over the same episodes, got {a.shape} and {b.shape}")
+    if n_seeds < 1 or n_episodes < 1:
+        raise ValueError(f"a planned experiment needs at least one seed and episode, got {n_seeds} and {n_episodes}")
+    rng = np.random.default_rng(seed)
+    widths = []
+    for _ in range(repeats):
+        columns = rng.integers(0, a.shape[1], n_episodes)
+        plan_a = a[rng.integers(0, a.shape[0], n_seeds)][:, columns]
+        plan_b = b[rng.integers(0, b.shape[0], n_seeds)][:, columns]
+        _, low, high = paired_bootstrap(plan_a, plan_b, n_bootstrap, int(rng.integers(2**31)))
+        widths.append((high - low) / 2)
+    return float(np.mean(widths))
+
+
 def method_name(seeds_a: int, seeds_b: int) -> str:
     if seeds_a > 1 or seeds_b > 1:
         return "paired hierarchical bootstrap (seeds, then shared episodes)"

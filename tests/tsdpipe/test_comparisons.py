@@ -62,6 +62,29 @@ def test_interval_covers_the_true_difference():
     assert 0.88 <= hits / trials <= 0.99, hits / trials
 
 
+def test_projection_from_a_pilot_predicts_the_interval_of_a_larger_experiment():
+    """A 5-seed x 50-episode pilot projects the half-width of 12 seeds x 150 episodes."""
+    rng = np.random.default_rng(4)
+
+    def experiment(n_seeds, n_episodes):
+        difficulty = rng.normal(0, 1.0, n_episodes)
+        def arm(mean_logit, seed_sd):
+            seeds = mean_logit + rng.normal(0, seed_sd, (n_seeds, 1))
+            return rng.random((n_seeds, n_episodes)) < 1 / (1 + np.exp(-(seeds - difficulty)))
+        return arm(0.4, 0.5), arm(1.1, 0.3)
+
+    pilot = experiment(5, 50)
+    measured = comparisons.paired_bootstrap(*pilot, n_bootstrap=1000)
+    assert comparisons.projected_half_width(*pilot, 5, 50, repeats=10, n_bootstrap=1000) == pytest.approx(
+        (measured[2] - measured[1]) / 2, rel=0.25)
+    projected = comparisons.projected_half_width(*pilot, 12, 150, repeats=10, n_bootstrap=1000)
+    actual = np.mean([np.diff(comparisons.paired_bootstrap(*experiment(12, 150), n_bootstrap=1000, seed=i)[1:])
+                      for i in range(8)]) / 2
+    assert 0.75 * actual <= projected <= 1.5 * actual, (projected, actual)
+    assert projected < 0.75 * (measured[2] - measured[1]) / 2
+    assert projected == comparisons.projected_half_width(*pilot, 12, 150, repeats=10, n_bootstrap=1000)
+
+
 def _write_eval(path, dataset, train_seed, outcomes, eval_seed=0):
     per_episode = [{"episode": i, "env_seed": 10_000 + i, "success": bool(x), "steps": 5}
                    for i, x in enumerate(outcomes)]

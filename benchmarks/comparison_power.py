@@ -3,8 +3,9 @@
 Reads the evaluations of two datasets of one task from a results folder (the per-episode
 outcomes of ``results/{task}/eval/{dataset}/seed*.json``) and projects, for a grid of seeds per
 dataset and shared episodes, the half-width of ``comparisons.csv``'s 95% interval
-(``tsdpipe.comparisons.projected_half_width``) with the CPU cost of such an experiment (per-seed
-training CPU from ``train.json``, per-episode evaluation CPU from the evaluation JSONs). Prints
+(``tsdpipe.comparisons.projected_half_width``) with the cost of such an experiment in core-hours
+(a training's wall time from ``train.json``, one thread; an evaluation's wall time times its
+workers, per episode: what the jobs occupied, an upper bound on their CPU). Prints
 one line per grid point and writes a CSV:
 
     python benchmarks/comparison_power.py --results results --task can --pair B2,B3 \\
@@ -26,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def measured(results: Path, task: str, dataset: str) -> tuple[np.ndarray, float, float]:
-    """(seeds, episodes) outcomes, training CPU-s per seed and evaluation CPU-s per episode."""
+    """(seeds, episodes) outcomes, training core-s per seed and evaluation core-s per episode."""
     from tsdpipe.comparisons import outcome_matrix
     from tsdpipe.reports import episode_rows, read_evaluation
 
@@ -65,18 +66,18 @@ def main(argv=None) -> int:
     diff, low, high = paired_bootstrap(a, b)
     print(f"[power] {args.task} {name_a} - {name_b} measured: {a.shape[0]}/{b.shape[0]} seeds x {a.shape[1]} "
           f"episodes, {100 * diff:+.1f} pp [{100 * low:+.1f}, {100 * high:+.1f}], half-width "
-          f"{100 * (high - low) / 2:.1f} pp; training {train_a / 60:.1f}/{train_b / 60:.1f} CPU-min per seed, "
-          f"evaluation {episode_a:.1f}/{episode_b:.1f} CPU-s per episode", flush=True)
+          f"{100 * (high - low) / 2:.1f} pp; training {train_a / 60:.1f}/{train_b / 60:.1f} core-min per seed, "
+          f"evaluation {episode_a:.1f}/{episode_b:.1f} core-s per episode", flush=True)
     rows = []
     for n_seeds in (int(s) for s in args.seeds.split(",")):
         for n_episodes in (int(e) for e in args.episodes.split(",")):
             half = 100 * projected_half_width(a, b, n_seeds, n_episodes, repeats=args.repeats)
-            cpu_h = n_seeds * (train_a + train_b + n_episodes * (episode_a + episode_b)) / 3600
+            core_h = n_seeds * (train_a + train_b + n_episodes * (episode_a + episode_b)) / 3600
             rows.append({"task": args.task, "pair": f"{name_a}-{name_b}", "seeds": n_seeds,
-                         "episodes": n_episodes, "half_width_pp": round(half, 1), "cpu_hours": round(cpu_h, 1),
+                         "episodes": n_episodes, "half_width_pp": round(half, 1), "core_hours": round(core_h, 1),
                          "meets_floor": half <= args.floor_pp})
             print(f"[power] {n_seeds:3d} seeds x {n_episodes:4d} episodes: +-{half:4.1f} pp, "
-                  f"{cpu_h:6.1f} CPU-h{'  <= floor' if half <= args.floor_pp else ''}", flush=True)
+                  f"{core_h:6.1f} core-h{'  <= floor' if half <= args.floor_pp else ''}", flush=True)
     out = args.out or HERE / "results" / f"comparison_power_{args.task}_{name_a}_{name_b}.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w", newline="") as handle:

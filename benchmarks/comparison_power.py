@@ -60,6 +60,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="CSV (default benchmarks/results/...)")
     args = parser.parse_args(argv)
 
+    if args.pair.count(",") != 1:
+        parser.error(f"--pair {args.pair!r}: give two datasets, e.g. B2,B3")
     name_a, name_b = args.pair.split(",")
     a, train_a, episode_a = measured(args.results, args.task, name_a)
     b, train_b, episode_b = measured(args.results, args.task, name_b)

@@ -104,8 +104,9 @@ def projected_half_width(a: np.ndarray, b: np.ndarray, n_seeds: int, n_episodes:
     Returns
     -------
     Mean half-width as a fraction (multiply by 100 for percentage points). A plug-in projection:
-    it assumes new seeds and initial states vary as the measured ones do, and from few measured
-    seeds it understates their spread somewhat (k draws carry k - 1 degrees of freedom).
+    it assumes new seeds and initial states vary as the measured ones do, so it is only as good
+    as the measured spread (few measured seeds measure it poorly). tests/tsdpipe/test_comparisons.py
+    checks it against simulated experiments; the README against measured intervals.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
-import json
 import sys
 from pathlib import Path
 
@@ -28,6 +27,7 @@ HERE = Path(__file__).resolve().parent
 
 def measured(results: Path, task: str, dataset: str) -> tuple[np.ndarray, float, float]:
     """(seeds, episodes) outcomes, training core-s per seed and evaluation core-s per episode."""
+    from tsdcore.cli_util import read_json
     from tsdpipe.comparisons import outcome_matrix
     from tsdpipe.reports import episode_rows, read_evaluation
 
@@ -39,7 +39,7 @@ def measured(results: Path, task: str, dataset: str) -> tuple[np.ndarray, float,
     if len(eval_seeds) != 1:
         raise SystemExit(f"{task} {dataset}: evaluations on several evaluation seeds {sorted(eval_seeds)}")
     outcomes = outcome_matrix(episode_rows(evals))
-    trainings = [json.loads(Path(p).read_text())["wall_s"]
+    trainings = [read_json(p)["wall_s"]
                  for p in glob.glob(str(results / task / "policies" / dataset / "seed*" / "train.json"))]
     # trainings run on one thread; evaluations on `workers` processes for their whole wall time
     per_episode = [s["wall_s"] * s["workers"] / s["episodes"] for s in summaries]

@@ -64,9 +64,7 @@ def paired_bootstrap(a: np.ndarray, b: np.ndarray, n_bootstrap: int = N_BOOTSTRA
     -------
     (diff, low, high) as fractions (multiply by 100 for percentage points).
     """
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:
-        raise ValueError(f"outcomes must be (seeds, episodes) over the same episodes, got {a.shape} and {b.shape}")
+    a, b = _paired_outcomes(a, b)
     rng = np.random.default_rng(seed)
     n_episodes = a.shape[1]
     # episode multiplicities of each replicate (shared by a and b: the pairing)
@@ -74,6 +72,14 @@ def paired_bootstrap(a: np.ndarray, b: np.ndarray, n_bootstrap: int = N_BOOTSTRA
     diffs = _pooled(a, weights, rng) - _pooled(b, weights, rng)
     low, high = np.percentile(diffs, [2.5, 97.5])
     return float(a.mean() - b.mean()), float(low), float(high)
+
+
+def _paired_outcomes(a, b) -> tuple[np.ndarray, np.ndarray]:
+    """``a`` and ``b`` as float (seeds, episodes) arrays over the same episodes (ValueError if not)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:
+        raise ValueError(f"outcomes must be (seeds, episodes) over the same episodes, got {a.shape} and {b.shape}")
+    return a, b
 
 
 def _pooled(outcomes: np.ndarray, weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -108,9 +114,7 @@ def projected_half_width(a: np.ndarray, b: np.ndarray, n_seeds: int, n_episodes:
     as the measured spread (few measured seeds measure it poorly). tests/tsdpipe/test_comparisons.py
     checks it against simulated experiments; the README against measured intervals.
     """
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or a.shape[1] == 0:
-        raise ValueError(f"outcomes must be (seeds, episodes) over the same episodes, got {a.shape} and {b.shape}")
+    a, b = _paired_outcomes(a, b)
     if n_seeds < 1 or n_episodes < 1:
         raise ValueError(f"a planned experiment needs at least one seed and episode, got {n_seeds} and {n_episodes}")
     rng = np.random.default_rng(seed)

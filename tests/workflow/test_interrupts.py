@@ -93,9 +93,10 @@ def _describe(pids: list[int]) -> list[str]:
     described = []
     for pid in pids:
         try:
-            described.append(f"{pid}: {_cmdline(psutil.Process(pid))[:200] or '(ended)'}")
-        except psutil.Error:
-            described.append(f"{pid}: (ended)")
+            line = _cmdline(psutil.Process(pid))
+        except psutil.Error:  # ended before it could be looked up
+            line = ""
+        described.append(f"{pid}: {line[:200] or '(ended)'}")
     return described
 
 

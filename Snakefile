@@ -22,6 +22,7 @@ localrules:
     tsd_figures,
     frames_table,
     success_table,
+    failures,
     summary,
     result_figures,
     manifest,

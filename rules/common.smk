@@ -131,7 +131,13 @@ def log_path(*parts):
 
 
 TSD_FIGURES = ("trajectories", "entropy", "centripetal")
-RESULT_FIGURES = ("success_vs_frames", "ablations", "expansion", "comparisons")
+RESULT_FIGURES = (
+    "success_vs_frames",
+    "ablations",
+    "expansion",
+    "comparisons",
+    "failures",
+)
 DATASET_NAMES = config["datasets"]["names"]
 
 
@@ -260,6 +266,8 @@ def policy_targets():
     return evals + [
         rules.success_table.output.csv,
         rules.comparisons.output.csv,
+        rules.failures.output.csv,
+        rules.failures.output.comparisons,
     ]
 
 

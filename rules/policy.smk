@@ -108,3 +108,28 @@ rule comparisons:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports comparisons {input.outcomes} --csv {output.csv} 2> {log}"
+
+
+rule failures:
+    """results/tables/failures.csv: each policy's episodes by the phase they failed after and how;
+    failure_comparisons.csv: paired differences of those shares between datasets."""
+    input:
+        outcomes=eval_targets(),
+    output:
+        csv=report(
+            result("tables", "failures.csv"),
+            caption="../report/failures.rst",
+            category="Tables",
+        ),
+        comparisons=report(
+            result("tables", "failure_comparisons.csv"),
+            caption="../report/failure_comparisons.rst",
+            category="Tables",
+        ),
+    log:
+        log_path("failures.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports failures {input.outcomes} --csv {output.csv}"
+        " --comparisons-csv {output.comparisons} 2> {log}"

@@ -7,6 +7,8 @@ rule summary:
         frames=rules.frames_table.output.csv,
         success=rules.success_table.output.csv,
         comparisons=rules.comparisons.output.csv,
+        failures=rules.failures.output.csv,
+        failure_comparisons=rules.failures.output.comparisons,
     output:
         md=report(
             result("summary.md"), caption="../report/summary.rst", category="Tables"
@@ -17,15 +19,18 @@ rule summary:
         "../envs/pipeline.yaml"
     shell:
         "python -m tsdpipe.reports summary --frames {input.frames} --success {input.success}"
-        " --comparisons {input.comparisons} --out {output.md} 2> {log}"
+        " --comparisons {input.comparisons} --failures {input.failures}"
+        " --failure-comparisons {input.failure_comparisons} --out {output.md} 2> {log}"
 
 
 rule result_figures:
-    """Success vs frames per task, the ablation and expansion bars, the comparisons' forest plot."""
+    """Success vs frames per task, the ablation and expansion bars, the comparisons' forest plot,
+    the failure classes per task."""
     input:
         frames=rules.frames_table.output.csv,
         success=rules.success_table.output.csv,
         comparisons=rules.comparisons.output.csv,
+        failures=rules.failures.output.csv,
     output:
         success_vs_frames=report(
             multiext(figure("success_vs_frames"), ".png", ".pdf"),
@@ -47,6 +52,11 @@ rule result_figures:
             caption="../report/forest.rst",
             category="Results",
         ),
+        failures=report(
+            multiext(figure("failures"), ".png", ".pdf"),
+            caption="../report/failures_figure.rst",
+            category="Results",
+        ),
     log:
         log_path("result_figures.log"),
     conda:
@@ -59,7 +69,8 @@ rule result_figures:
         "python -m tsdpipe.reports figures --frames {input.frames} --success {input.success}"
         " --comparisons {input.comparisons} --success-vs-frames {params.stem[success_vs_frames]}"
         " --ablations {params.stem[ablations]} --expansion {params.stem[expansion]}"
-        " --forest {params.stem[comparisons]} 2> {log}"
+        " --forest {params.stem[comparisons]} --failures {input.failures}"
+        " --failure-bars {params.stem[failures]} 2> {log}"
 
 
 rule manifest:

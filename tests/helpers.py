@@ -117,15 +117,23 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     pairs = [pair for pair in (["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]) if set(pair) <= set(names)]
     assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == pairs
     assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
+    failures = pd.read_csv(res / "tables" / "failures.csv", keep_default_na=False)
+    assert sorted(failures["dataset"].unique()) == sorted(names)
+    assert "unclassified" not in set(failures["class"])  # every evaluation records its phases
+    per_policy = failures.groupby(["task", "dataset", "seed"])
+    assert (per_policy["share"].sum() - 1).abs().max() < 1e-9
+    counts = per_policy["count"].sum().sort_index()
+    assert counts.to_dict() == success.set_index(["task", "dataset", "seed"])["episodes"].sort_index().to_dict()
+    assert (res / "tables" / "failure_comparisons.csv").exists()
     for figure in sorted((work / "figures" / "smoke").rglob("*")):
         if figure.suffix == ".png":
             with Image.open(figure) as image:
                 image.verify()
         elif figure.suffix == ".pdf":
             assert figure.read_bytes()[:5] == b"%PDF-"
-    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 8
+    assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 9
     summary = (res / "summary.md").read_text()
-    assert "## lift" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
+    assert "## lift" in summary and "Failures (furthest phase reached" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
     manifest = json.loads((res / "manifest.json").read_text())
     assert manifest["config"]["results_dir"] == "results/smoke"
     listed = set(manifest["artifacts"])

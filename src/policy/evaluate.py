@@ -7,6 +7,8 @@ so comparisons between policies are paired episode by episode. The scripted demo
 other (hashed) seeds, so evaluation scenes are distinct from the training demos. An environment
 is built once per lockstep slot and reused for the slot's later episodes. An episode ends at the
 task's own success check (``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
+Every episode's record also says how far it got and, when it failed, how
+(:mod:`tsdcore.phases`: its furthest phase, the first step of each phase, the failure class).
 
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
 lockstep; at every chunk boundary the policy is called once for all active environments, then
@@ -28,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tsdcore import robomimic_io, sim
+from tsdcore import phases, robomimic_io, sim
 from tsdcore.cli_util import write_json
 from tsdcore.interrupts import die_with_parent
 
@@ -64,8 +66,9 @@ def _write_gif(frames: list, path: Path, fps: int = 20) -> None:
 
 
 class _Slot:
-    def __init__(self, episode: int, seed: int, env, obs: np.ndarray, n_obs: int, record: bool):
+    def __init__(self, episode: int, seed: int, env, obs: np.ndarray, n_obs: int, record: bool, task: str):
         self.episode, self.env_seed, self.env = episode, seed, env
+        self.phases = phases.EpisodeTracker(task, env)
         self.noise = None  # the episode's own torch.Generator (set by the worker)
         self.history = deque([obs] * n_obs, maxlen=n_obs)
         self.steps, self.success, self.done = 0, False, False
@@ -92,7 +95,7 @@ def _start_episode(episode: int, job: dict, keys, n_obs_steps: int, idle_envs: l
     if env is None:
         env = idle_envs.pop() if idle_envs else sim.make_env(job["env_args"])
         raw = sim.reset_to_seed(env, seed)
-    slot = _Slot(episode, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), n_obs_steps, record)
+    slot = _Slot(episode, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), n_obs_steps, record, job["task"])
     if slot.frames is not None:
         slot.frames.append(_render(env, job.get("video_size", 256)))
     return slot
@@ -105,6 +108,7 @@ def _run_chunk(slot: _Slot, chunk: np.ndarray, keys, job: dict) -> int:
         raw, _, _, _ = slot.env.step(action.astype(np.float64))
         slot.steps += 1
         taken += 1
+        slot.phases.update(slot.env)
         slot.history.append(_obs_vector(sim.low_dim_obs(raw), keys))
         if slot.frames is not None:
             slot.frames.append(_render(slot.env, job.get("video_size", 256)))
@@ -123,7 +127,8 @@ def _finish_episode(slot: _Slot, job: dict, idle_envs: list, notes: list) -> dic
         idle_envs.append(slot.env)
     else:
         slot.env.close()
-    entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success, "steps": slot.steps}
+    entry = {"episode": slot.episode, "env_seed": slot.env_seed, "success": slot.success, "steps": slot.steps,
+             **slot.phases.outcome(slot.success)}
     if slot.frames and job.get("video_dir"):
         video_dir = Path(job["video_dir"])
         video_dir.mkdir(parents=True, exist_ok=True)
@@ -277,7 +282,7 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     chunks = [ids[w::workers] for w in range(workers)]
     if video_episodes and video_dir is None and out is not None:
         video_dir = Path(out).with_suffix("").parent / (Path(out).stem + "_videos")
-    jobs = [{"policy": str(policy_path), "env_args": env_args, "episodes": c, "seed": seed,
+    jobs = [{"policy": str(policy_path), "env_args": env_args, "task": spec.name, "episodes": c, "seed": seed,
              "max_steps": steps, "envs_per_worker": envs, "device": device, "threads": int(threads),
              "num_inference_steps": num_inference_steps,
              "video_episodes": list(range(video_episodes)), "video_dir": str(video_dir) if video_dir else None}
@@ -304,6 +309,8 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
         "successes": int(successes),
         "success_rate": successes / len(results),
         "max_steps": steps,
+        "phases": list(phases.phases_of(spec.name)),
+        "failures": {name: sum(r["failure"] == name for r in results) for name in phases.FAILURE_CLASSES},
         "per_episode": results,
         "wall_s": wall,
         "env_steps": env_steps,

@@ -148,3 +148,59 @@ def comparison_forest(comparisons: pd.DataFrame):
                  fontsize=10)
     fig.tight_layout()
     return fig
+
+
+# Hatches of the failure classes in failure_bars (tsdcore.phases.FAILURE_CLASSES).
+FAILURE_HATCH = {"lost": "////", "stalled": "....", "moving": ""}
+
+
+def failure_bars(pooled: pd.DataFrame, phases: dict):
+    """Share of episodes (%) per dataset by outcome, stacked, one panel per task.
+
+    ``pooled`` is :func:`tsdpipe.failures.pooled_classes`; ``phases`` maps a task to its
+    ordered phases (:data:`tsdcore.phases.PHASES`). A failed episode's colour is the phase it got
+    no further than (light: early, dark: late), its hatch how it ended (lost, stalled, moving);
+    successes are green, on top.
+    """
+    from tsdpipe.failures import START, SUCCESS, UNCLASSIFIED
+    from tsdpipe.registry import DATASETS
+
+    tasks = sorted(pooled["task"].unique()) or ["(no evaluations)"]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, 5.2 * len(tasks)), 6.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        handles: dict = {}
+        rows = pooled[pooled["task"] == task]
+        datasets = [n for n in DATASETS if n in set(rows["dataset"])]  # the paper's order
+        stops = [START, *phases.get(task, ())]
+        colours = plt.cm.YlOrRd(np.linspace(0.15, 0.95, len(stops)))
+        bottom = np.zeros(len(datasets))
+        segments = [(UNCLASSIFIED, "#adb5bd", "xx", "unclassified")]
+        names = [f"failed before {stops[1]}" if p == START else f"failed after {p}" for p in stops]
+        segments += [(f"{p}: {h}", colours[i], FAILURE_HATCH[h], names[i])
+                     for i, p in enumerate(stops) for h in FAILURE_HATCH]
+        segments += [(SUCCESS, "#2f9e44", "", "success")]
+        for name, colour, hatch, label in segments:
+            share = np.array([rows[(rows["dataset"] == d) & (rows["class"] == name)]["share"].sum() for d in datasets])
+            if not share.any():
+                continue
+            ax.bar(range(len(datasets)), 100 * share, 0.7, bottom=100 * bottom, color=colour, hatch=hatch,
+                   edgecolor="white" if not hatch else "#343a40", linewidth=0.4)
+            handles.setdefault(label, plt.Rectangle((0, 0), 1, 1, facecolor=colour, edgecolor="#343a40",
+                                                    hatch="xx" if name == UNCLASSIFIED else "", linewidth=0.4))
+            bottom += share
+        for x, d in enumerate(datasets):
+            n = int(rows[rows["dataset"] == d]["episodes"].iloc[0])
+            ax.annotate(f"n={n}", (x, 100), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
+        ax.set_xticks(range(len(datasets)), datasets)
+        ax.set_ylabel("share of episodes (%)")
+        ax.set_ylim(0, 108)
+        ax.set_title(task)
+        for hatch_name, hatch in FAILURE_HATCH.items():
+            handles[f"ended {hatch_name}"] = plt.Rectangle((0, 0), 1, 1, facecolor="white", edgecolor="#343a40",
+                                                           hatch=hatch, linewidth=0.4)
+        ax.legend(list(handles.values()), list(handles), loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2,
+                  frameon=False, fontsize=8)
+    fig.suptitle("How episodes end: the furthest phase of each failure (colour) and how it ended (hatch)",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -7,8 +7,12 @@ success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, 
           ``seed`` is the training seed
 comparisons  results/tables/comparisons.csv: paired differences between datasets
           (:mod:`tsdpipe.comparisons`)
+failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
+          and how) and failure_comparisons.csv (paired differences of those shares;
+          :mod:`tsdpipe.failures`)
 summary   results/summary.md: per task, frames and success of every dataset side by side
-figures   success vs frames per task, ablation and expansion bars (PNG and PDF)
+figures   success vs frames per task, ablation and expansion bars, comparisons' forest plot,
+          failure classes per task (PNG and PDF)
 manifest  results/manifest.json: sha256 of every artifact (and of each JSON one without its
           timings), the config, the code version
 
@@ -29,7 +33,9 @@ from typing import Sequence
 import pandas as pd
 
 from tsdcore.cli_util import read_json
+from tsdcore.phases import PHASES
 from tsdpipe.comparisons import comparison_table, sentence
+from tsdpipe.failures import failure_comparisons, failure_table, pooled_classes, task_paragraph
 from tsdpipe.registry import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
@@ -60,16 +66,21 @@ def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     return sort_by_dataset(table, ["task", "dataset", "seed"]).reset_index(drop=True)
 
 
+EPISODE_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episode", "success", "phase", "failure"]
+
+
 def episode_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
-    """One row per evaluation episode: task, dataset, seed (training), eval_seed, episode, success."""
+    """One row per evaluation episode: task, dataset, seed (training), eval_seed, episode, success,
+    furthest phase and failure class (None where the evaluation did not record them)."""
     rows = []
     for path in paths:
         summary = read_evaluation(path)
         for entry in summary["per_episode"]:
             rows.append({"task": summary["task"], "dataset": summary["tags"]["dataset"],
                          "seed": int(summary["train_seed"]), "eval_seed": int(summary["eval_seed"]),
-                         "episode": int(entry["episode"]), "success": bool(entry["success"])})
-    return pd.DataFrame(rows, columns=["task", "dataset", "seed", "eval_seed", "episode", "success"])
+                         "episode": int(entry["episode"]), "success": bool(entry["success"]),
+                         "phase": entry.get("phase"), "failure": entry.get("failure")})
+    return pd.DataFrame(rows, columns=EPISODE_COLUMNS)
 
 
 def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
@@ -93,8 +104,10 @@ def pooled_success(success: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: pd.DataFrame | None = None) -> str:
-    """The paper-shaped summary: one table per task, datasets side by side, then its comparisons."""
+def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: pd.DataFrame | None = None,
+                     failures: pd.DataFrame | None = None, failure_comparisons: pd.DataFrame | None = None) -> str:
+    """The paper-shaped summary: one table per task, datasets side by side, its comparisons, then
+    how its episodes failed (``failures``: :func:`tsdpipe.failures.failure_table`)."""
     pooled = pooled_success(success)
     lines = ["# Summary", "",
              "Frames = (observation, action) samples of the dataset. Success = pooled rate over all",
@@ -119,12 +132,21 @@ def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: p
                       "over seeds and shared episodes; `tables/comparisons.csv`):", ""]
             lines += [f"- {sentence(row)}" for _, row in comparisons[comparisons["task"] == task].iterrows()]
             lines.append("")
+        if failures is not None and (failures["task"] == task).any():
+            lines += [task_paragraph(task, failures, failure_comparisons), ""]
     return "\n".join(lines)
+
+
+def read_failure_table(path: str | Path) -> pd.DataFrame:
+    """failures.csv as written (a success row's empty ``phase`` stays ``""``, not NaN)."""
+    return pd.read_csv(path, keep_default_na=False)
 
 
 def _cmd_summary(args: argparse.Namespace) -> None:
     comparisons = pd.read_csv(args.comparisons) if args.comparisons else None
-    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons)
+    failure_comparisons = pd.read_csv(args.failure_comparisons) if args.failure_comparisons else None
+    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons,
+                            read_failure_table(args.failures) if args.failures else None, failure_comparisons)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(text)
 
@@ -142,6 +164,8 @@ def _cmd_figures(args: argparse.Namespace) -> None:
                                       "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
                  args.expansion)
     figures.save(figures.comparison_forest(pd.read_csv(args.comparisons)), args.forest)
+    failures = pooled_classes(read_failure_table(args.failures))
+    figures.save(figures.failure_bars(failures, PHASES), args.failure_bars)
 
 
 def git_version(repo: Path) -> dict:
@@ -198,6 +222,13 @@ def _cmd_comparisons(args: argparse.Namespace) -> None:
     table.to_csv(args.csv, index=False)
 
 
+def _cmd_failures(args: argparse.Namespace) -> None:
+    episodes = episode_rows(args.evals)
+    for table, path in ((failure_table(episodes), args.csv), (failure_comparisons(episodes), args.comparisons_csv)):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(path, index=False)
+
+
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
@@ -216,10 +247,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("evals", nargs="+")
     p.add_argument("--csv", required=True)
     p.set_defaults(run=_cmd_comparisons)
+    p = verbs.add_parser("failures", help="failure classes and their paired differences from evaluation JSONs")
+    p.add_argument("evals", nargs="+")
+    p.add_argument("--csv", required=True, help="failures.csv: episodes per policy and class")
+    p.add_argument("--comparisons-csv", required=True, help="failure_comparisons.csv: paired differences")
+    p.set_defaults(run=_cmd_failures)
     p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
     p.add_argument("--frames", required=True)
     p.add_argument("--success", required=True)
     p.add_argument("--comparisons", default=None, help="comparisons.csv (adds a sentence per comparison)")
+    p.add_argument("--failures", default=None, help="failures.csv (adds a paragraph per task)")
+    p.add_argument("--failure-comparisons", default=None, help="failure_comparisons.csv (for that paragraph)")
     p.add_argument("--out", required=True)
     p.set_defaults(run=_cmd_summary)
     p = verbs.add_parser("figures", help="success vs frames, ablation and expansion bars")
@@ -230,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--expansion", required=True, help="figure stem (writes .png and .pdf)")
     p.add_argument("--comparisons", required=True, help="comparisons.csv for the forest plot")
     p.add_argument("--forest", required=True, help="figure stem of the comparisons' forest plot")
+    p.add_argument("--failures", required=True, help="failures.csv for the failure bars")
+    p.add_argument("--failure-bars", required=True, help="figure stem of the failure classes per task")
     p.set_defaults(run=_cmd_figures)
     p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
     p.add_argument("files", nargs="+")

@@ -41,3 +41,30 @@ def test_a_worker_error_reaches_the_parent_and_no_worker_is_left(tmp_path):
     with pytest.raises(FileNotFoundError, match="missing0.pt|missing1.pt"):
         run_in_processes(jobs)
     assert mp.active_children() == []
+
+
+def test_every_episode_records_its_phases_and_a_zero_action_policy_stalls(demo_file, tmp_path):
+    # a real policy file whose network and action scaling are zeroed: with sample prediction and
+    # DDIM's last step at alpha 1, every action it returns is exactly 0, so the hand holds still
+    import torch
+
+    from policy.model import load_policy, save_policy
+    from tsdcore import phases
+
+    train(tiny_config(train_steps=1, checkpoint_every=0, prediction_type="sample"), demo_file, tmp_path / "run",
+          progress=False)
+    policy, meta = load_policy(tmp_path / "run" / "policy.pt", "cpu")
+    with torch.no_grad():
+        for parameter in policy.unet.parameters():
+            parameter.zero_()
+        policy.action_normalizer.scale.fill_(1.0)
+        policy.action_normalizer.offset.zero_()
+    save_policy(tmp_path / "zero.pt", policy, meta["obs_keys"], meta.get("env_args"), meta.get("step", 0))
+    steps = phases.STALL_WINDOW_STEPS + 10
+    summary = evaluate(tmp_path / "zero.pt", demo_file, episodes=2, seed=0, workers=1, max_steps=steps)
+    assert summary["phases"] == list(phases.PHASES["lift"])
+    assert summary["failures"] == {"lost": 0, "stalled": 2, "moving": 0}
+    for episode in summary["per_episode"]:
+        assert not episode["success"] and episode["steps"] == steps
+        assert episode["phase"] == phases.START and episode["failure"] == "stalled"
+        assert set(episode["phase_steps"]) == set(phases.PHASES["lift"]) and episode["hand_spread_m"] < 1e-3

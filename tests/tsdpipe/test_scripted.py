@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import robosuite
 
-from tsdcore import sim
+from tsdcore import phases, sim
 from tsdpipe.scripted import EXPERTS, generate_demos, replay_check
 
 SEED = 7
@@ -84,6 +84,25 @@ def test_deterministic(generated):
     np.testing.assert_array_equal(again[0].states, demos[0].states)
     np.testing.assert_array_equal(again[0].obs["robot0_eef_pos"], demos[0].obs["robot0_eef_pos"])
     assert again[0].model_file == demos[0].model_file
+
+
+def test_every_demo_passes_every_phase_in_order(generated):
+    # the failure taxonomy's predicates (tsdcore/phases.py) on the experts' own demos, replayed
+    task, demos, _ = generated
+    env = sim.make_env(sim.env_args_for(task), seed=0)
+    try:
+        for demo in demos:
+            sim.restore(env, demo.model_file, demo.states[0])
+            tracker = phases.EpisodeTracker(task, env)
+            for action in demo.actions:
+                env.step(action)
+                tracker.update(env)
+            outcome = tracker.outcome(sim.is_success(env))
+            steps = [outcome["phase_steps"][name] for name in phases.phases_of(task)]
+            assert outcome["phase"] == phases.phases_of(task)[-1], (task, outcome)
+            assert steps == sorted(steps), (task, outcome["phase_steps"])
+    finally:
+        env.close()
 
 
 def test_replay_on_fresh_env(generated):

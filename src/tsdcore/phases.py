@@ -88,15 +88,12 @@ class _LiftProbe(_Probe):
 
     def __init__(self, env):
         self.cube = env.cube_body_id
-        self.z0 = _body(env, self.cube)[2]
-        held = lambda e: _grasps(e, e.cube)  # noqa: E731
-        self.carries = (Carry("lifted", "lifted", held),)
+        # lifted is the task's success, which ends the episode: nothing lifted is ever lost
+        self.carries = (Carry("lifted", "lifted", lambda e: _grasps(e, e.cube)),)
 
     def flags(self, env) -> dict[str, bool]:
-        cube = _body(env, self.cube)
-        grasped = _grasps(env, env.cube)
-        return {"reached": bool(np.linalg.norm(_eef(env) - cube) < REACH_M), "grasped": grasped,
-                "lifted": bool(env._check_success())}
+        return {"reached": bool(np.linalg.norm(_eef(env) - _body(env, self.cube)) < REACH_M),
+                "grasped": _grasps(env, env.cube), "lifted": bool(env._check_success())}
 
 
 class _CanProbe(_Probe):

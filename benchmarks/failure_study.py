@@ -1,23 +1,28 @@
 """Why a task's B3 policies fail, and what one change does to it: failure classes per variant.
 
 Each variant is one change from the pipeline's recipe for the task (``config.yaml``'s policy
-settings, e.g. Can's 10000 steps): a policy setting (trained anew, ``--seeds`` training seeds) or
-an evaluation setting (DDIM steps, reusing the trainings of the variant without it). Every policy
-is evaluated on the same ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development
-seed; the tables use 0), and each episode is classed by the phase it failed after and how
-(:mod:`tsdcore.phases`). Printed and written to ``--out``:
+settings, e.g. Can's 10000 steps): a policy setting (trained anew), an evaluation setting (DDIM
+steps; it reuses the trainings of the variant without it), or other demonstrations
+(``--data-variant NAME=B3.hdf5``: the B3 of a demo file made by a changed scripted expert).
+Every variant gets ``--seeds`` training seeds, every policy is evaluated on the same
+``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed; the tables use 0),
+and each episode is classed by the phase it failed after and how (:mod:`tsdcore.phases`).
+Printed, and written to ``--out``:
 
 - ``failure_study.csv``: per variant and training seed, the episodes of every class
   (:func:`tsdpipe.failures.failure_table`, the ``dataset`` column holding the variant);
-- ``failure_study_comparisons.csv``: each variant minus ``baseline``, in success and in the share
-  of episodes failing after each phase (paired hierarchical bootstrap over seeds and episodes).
+- ``failure_study_comparisons.csv``: each variant minus ``baseline`` in the share of episodes
+  failing after each phase (paired hierarchical bootstrap over seeds and episodes; the difference
+  in success is printed);
+- ``failure_study.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
-are reused on a rerun; ``--pipeline-results`` reuses the pipeline's own B3 trainings where their
-recorded configuration equals the variant's.
+are reused on a rerun. A B3 inside a pipeline results folder (``<results>/<task>/datasets/B3.hdf5``)
+lends the study that folder's B3 trainings wherever their recorded configuration equals the
+variant's.
 
     python benchmarks/failure_study.py --task can --data results/can/datasets/B3.hdf5 \\
-        --pipeline-results results --variants baseline,ddim20 --seeds 0,1,2 --episodes 50
+        --variants baseline,ddim20 --seeds 0,1,2 --episodes 50
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -45,51 +51,63 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
 BOOKKEEPING = ("checkpoint_every", "log_every", "device", "num_threads")
 
 
+@dataclass(frozen=True)
+class Variant:
+    """One arm of the study: its name, training data, and what it changes."""
+
+    name: str
+    data: Path
+    policy: dict = field(default_factory=dict)
+    evaluation: dict = field(default_factory=dict)
+    data_name: str = "default"
+
+
 def pipeline_recipe(task: str) -> dict:
     """The policy settings the default run trains ``task`` with (config.yaml: params, then the task's)."""
     config = yaml.safe_load((REPO / "config.yaml").read_text())["policy"]
     return {**config.get("params", {}), **config.get("tasks", {}).get(task, {}).get("params", {})}
 
 
-def training_config(task: str, variant: str, seed: int):
+def training_config(task: str, variant: Variant, seed: int):
     from policy.config import PolicyConfig
 
-    return PolicyConfig.from_dict({**pipeline_recipe(task), **VARIANTS[variant][0], "seed": seed,
-                                   "num_threads": 1})
+    return PolicyConfig.from_dict({**pipeline_recipe(task), **variant.policy, "seed": seed, "num_threads": 1})
 
 
 def _same_training(a: dict, b: dict) -> bool:
     return {k: v for k, v in a.items() if k not in BOOKKEEPING} == {k: v for k, v in b.items() if k not in BOOKKEEPING}
 
 
-def trained_policy(task: str, variant: str, seed: int, data: Path, work: Path, pipeline: Path | None) -> Path:
-    """The policy.pt of ``variant``'s training with ``seed``: the pipeline's if it is the same
-    training, else one trained (or resumed) in ``work``."""
+def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
+    """The policy.pt of ``variant``'s training with ``seed``: the pipeline's if its B3 lies in a
+    results folder that holds the same training, else one trained (or resumed) in ``work``."""
     from policy.model import load_policy
     from policy.train import train
 
     cfg = training_config(task, variant, seed)
-    if pipeline is not None:
-        candidate = pipeline / task / "policies" / "B3" / f"seed{seed}" / "policy.pt"
+    data = variant.data.resolve()
+    if data.name == "B3.hdf5" and data.parent.name == "datasets":
+        candidate = data.parents[1] / "policies" / "B3" / f"seed{seed}" / "policy.pt"
         if candidate.is_file() and _same_training(load_policy(candidate, "cpu")[1]["config"], cfg.to_dict()):
             return candidate
-    key = "+".join(f"{k}={v}" for k, v in sorted(VARIANTS[variant][0].items())) or "recipe"
-    out = work / task / key / f"seed{seed}"
+    key = "+".join(f"{k}={v}" for k, v in sorted(variant.policy.items())) or "recipe"
+    out = work / task / variant.data_name / key / f"seed{seed}"
     if not (out / "train.json").is_file():  # written last: the training ended
-        print(f"train {variant} seed {seed} -> {out}", flush=True)
-        train(cfg, data, out, resume=(out / "checkpoint.pt").is_file(), progress=False)
+        print(f"train {variant.name} seed {seed} -> {out}", flush=True)
+        train(cfg, variant.data, out, resume=(out / "checkpoint.pt").is_file(), progress=False)
     return out / "policy.pt"
 
 
-def evaluation(task: str, variant: str, seed: int, policy: Path, data: Path, args) -> Path:
+def evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> Path:
     from policy.evaluate import evaluate
 
-    out = Path(args.work) / task / "eval" / f"seed{args.eval_seed}_n{args.episodes}" / variant / f"seed{seed}.json"
+    out = (Path(args.work) / task / "eval" / f"seed{args.eval_seed}_n{args.episodes}" / variant.name
+           / f"seed{seed}.json")
     if not out.is_file():
-        print(f"evaluate {variant} seed {seed} -> {out}", flush=True)
+        print(f"evaluate {variant.name} seed {seed} -> {out}", flush=True)
         t0 = time.perf_counter()
-        evaluate(policy, data, args.episodes, args.eval_seed, out=out, workers=args.workers,
-                 num_inference_steps=VARIANTS[variant][1].get("num_inference_steps"), tags={"dataset": variant})
+        evaluate(policy, variant.data, args.episodes, args.eval_seed, out=out, workers=args.workers,
+                 num_inference_steps=variant.evaluation.get("num_inference_steps"), tags={"dataset": variant.name})
         print(f"  {time.perf_counter() - t0:.0f} s", flush=True)
     return out
 
@@ -103,29 +121,37 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--pipeline-results", default=None, help="a results folder whose B3 trainings to reuse")
+    parser.add_argument("--data-variant", action="append", default=[], metavar="NAME=PATH",
+                        help="a variant trained on another B3 (other demos), with the recipe unchanged")
     parser.add_argument("--work", default=str(REPO / ".cache" / "failure_study"))
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     args = parser.parse_args(argv)
 
+    from tsdcore.figure_file import save_png
+    from tsdcore.phases import PHASES
     from tsdpipe.comparisons import comparison_table
     from tsdpipe.failures import failure_comparisons, failure_table, pooled_classes
+    from tsdpipe.figures import failure_bars
     from tsdpipe.reports import episode_rows
 
-    variants = args.variants.split(",")
-    unknown = [v for v in variants if v not in VARIANTS]
+    unknown = [v for v in args.variants.split(",") if v not in VARIANTS]
     if unknown:
         parser.error(f"unknown variant {unknown[0]!r}; known: {', '.join(VARIANTS)}")
-    data, work = Path(args.data), Path(args.work)
-    pipeline = Path(args.pipeline_results) if args.pipeline_results else None
+    variants = [Variant(v, Path(args.data), *VARIANTS[v]) for v in args.variants.split(",")]
+    for item in args.data_variant:
+        name, _, path = item.partition("=")
+        if not path or name in VARIANTS:
+            parser.error(f"--data-variant {item!r}: expected NAME=PATH with a NAME not in {', '.join(VARIANTS)}")
+        variants.append(Variant(name, Path(path), data_name=name))
     paths = []
     for variant in variants:
         for seed in (int(s) for s in args.seeds.split(",")):
-            policy = trained_policy(args.task, variant, seed, data, work, pipeline)
-            paths.append(evaluation(args.task, variant, seed, policy, data, args))
+            policy = trained_policy(args.task, variant, seed, Path(args.work))
+            paths.append(evaluation(args.task, variant, seed, policy, args))
     episodes = episode_rows(paths)
     table = failure_table(episodes)
-    pairs = [(v, "baseline") for v in variants if v != "baseline"] if "baseline" in variants else []
+    names = [v.name for v in variants]
+    pairs = [(n, "baseline") for n in names if n != "baseline"] if "baseline" in names else []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "failure_study.csv", index=False)
@@ -133,8 +159,9 @@ def main(argv=None) -> int:
     phases = failure_comparisons(episodes, pairs)
     phases.to_csv(out / "failure_study_comparisons.csv", index=False)
     pooled = pooled_classes(table)
+    save_png(failure_bars(pooled, PHASES), out / "failure_study.png")
     with_rate = pooled.pivot_table(index="dataset", columns="class", values="count", aggfunc="sum", fill_value=0)
-    print(with_rate.reindex([v for v in variants if v in with_rate.index]).to_string())
+    print(with_rate.reindex([n for n in names if n in with_rate.index]).to_string())
     for _, row in success.iterrows():
         print(f"{row.dataset_a} - baseline: success {100 * row['diff']:+.1f} pp [{100 * row.ci_low:+.1f}, "
               f"{100 * row.ci_high:+.1f}]")

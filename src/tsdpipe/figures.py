@@ -170,7 +170,8 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
     for ax, task in zip(axes[0], tasks):
         handles: dict = {}
         rows = pooled[pooled["task"] == task]
-        datasets = [n for n in DATASETS if n in set(rows["dataset"])]  # the paper's order
+        datasets = [n for n in DATASETS if n in set(rows["dataset"])]  # the paper's order, then others
+        datasets += [n for n in dict.fromkeys(rows["dataset"]) if n not in datasets]
         stops = [START, *phases.get(task, ())]
         colours = plt.cm.YlOrRd(np.linspace(0.15, 0.95, len(stops)))
         bottom = np.zeros(len(datasets))
@@ -192,6 +193,7 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
             n = int(rows[rows["dataset"] == d]["episodes"].iloc[0])
             ax.annotate(f"n={n}", (x, 100), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
         ax.set_xticks(range(len(datasets)), datasets)
+        ax.set_xlim(-0.6, max(len(datasets), 3) - 0.4)  # a lone bar as wide as one of three
         ax.set_ylabel("share of episodes (%)")
         ax.set_ylim(0, 108)
         ax.set_title(task)

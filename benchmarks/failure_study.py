@@ -9,12 +9,12 @@ Every variant gets ``--seeds`` training seeds, every policy is evaluated on the 
 and each episode is classed by the phase it failed after and how (:mod:`tsdcore.phases`).
 Printed, and written to ``--out``:
 
-- ``failure_study.csv``: per variant and training seed, the episodes of every class
+- ``failure_study_seed<eval seed>.csv``: per variant and training seed, the episodes of every class
   (:func:`tsdpipe.failures.failure_table`, the ``dataset`` column holding the variant);
-- ``failure_study_comparisons.csv``: each variant minus ``baseline`` in the share of episodes
+- ``failure_study_seed<eval seed>_comparisons.csv``: each variant minus ``baseline`` in the share of episodes
   failing after each phase (paired hierarchical bootstrap over seeds and episodes; the difference
   in success is printed);
-- ``failure_study.png``: the classes of every variant, stacked.
+- ``failure_study_seed<eval seed>.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
 are reused on a rerun. A B3 inside a pipeline results folder (``<results>/<task>/datasets/B3.hdf5``)
@@ -85,7 +85,7 @@ def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
     from policy.train import train
 
     cfg = training_config(task, variant, seed)
-    data = variant.data.resolve()
+    data = variant.data.absolute()  # not resolve(): a cached result is a link into the cache
     if data.name == "B3.hdf5" and data.parent.name == "datasets":
         candidate = data.parents[1] / "policies" / "B3" / f"seed{seed}" / "policy.pt"
         if candidate.is_file() and _same_training(load_policy(candidate, "cpu")[1]["config"], cfg.to_dict()):
@@ -116,7 +116,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="can")
     parser.add_argument("--data", required=True, help="the task's B3 (results/<task>/datasets/B3.hdf5)")
-    parser.add_argument("--variants", default="baseline", help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--variants", default="baseline",
+                        help=f"comma-separated, of {', '.join(VARIANTS)} (empty: only the --data-variant ones)")
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--eval-seed", type=int, default=1000)
@@ -134,10 +135,11 @@ def main(argv=None) -> int:
     from tsdpipe.figures import failure_bars
     from tsdpipe.reports import episode_rows
 
-    unknown = [v for v in args.variants.split(",") if v not in VARIANTS]
+    chosen = [v for v in args.variants.split(",") if v]
+    unknown = [v for v in chosen if v not in VARIANTS]
     if unknown:
         parser.error(f"unknown variant {unknown[0]!r}; known: {', '.join(VARIANTS)}")
-    variants = [Variant(v, Path(args.data), *VARIANTS[v]) for v in args.variants.split(",")]
+    variants = [Variant(v, Path(args.data), *VARIANTS[v]) for v in chosen]
     for item in args.data_variant:
         name, _, path = item.partition("=")
         if not path or name in VARIANTS:
@@ -154,12 +156,13 @@ def main(argv=None) -> int:
     pairs = [(n, "baseline") for n in names if n != "baseline"] if "baseline" in names else []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "failure_study.csv", index=False)
+    stem = f"failure_study_seed{args.eval_seed}"
+    table.to_csv(out / f"{stem}.csv", index=False)
     success = comparison_table(episodes, pairs)
     phases = failure_comparisons(episodes, pairs)
-    phases.to_csv(out / "failure_study_comparisons.csv", index=False)
-    pooled = pooled_classes(table)
-    save_png(failure_bars(pooled, PHASES), out / "failure_study.png")
+    phases.to_csv(out / f"{stem}_comparisons.csv", index=False)
+    pooled = pooled_classes(table).sort_values("dataset", key=lambda c: c.map(names.index), kind="stable")
+    save_png(failure_bars(pooled, PHASES), out / f"{stem}.png")
     with_rate = pooled.pivot_table(index="dataset", columns="class", values="count", aggfunc="sum", fill_value=0)
     print(with_rate.reindex([n for n in names if n in with_rate.index]).to_string())
     for _, row in success.iterrows():

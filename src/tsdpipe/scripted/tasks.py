@@ -114,9 +114,12 @@ class CanExpert(Expert):
         arm = Arm(env)
         can = env.obj_body_id["Can"]
         can_pos = lambda: _body_pos(env, can)  # noqa: E731
-        # the quadrant's corner nearest to the robot, well inside (the far corner is out of reach)
+        # Set down near the quadrant's corner nearest to the robot (the far corner is out of reach,
+        # the centre at its edge), clear of the bin's dividers: ``low`` is where they cross, and a
+        # can lowered onto one (10 cm high, 1 cm thick) is wrenched out of the hand and rolls into
+        # the next compartment, the commonest failure of Can policies (README, "Why episodes fail").
         low = env.target_bin_placements[env.object_id][:2] - env.bin_size[:2] / 4.0
-        goal_xy = low + np.array([rng.uniform(0.03, 0.07), rng.uniform(0.035, 0.08)])
+        goal_xy = low + np.array([rng.uniform(0.055, 0.085), rng.uniform(0.06, 0.095)])
         hover = rng.uniform(0.07, 0.12)
         pre = rng.uniform(0.02, 0.035)
         grasp_dz = rng.uniform(-0.008, 0.004)

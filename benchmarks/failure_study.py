@@ -11,9 +11,9 @@ Printed, and written to ``--out``:
 
 - ``failure_study_seed<eval seed>.csv``: per variant and training seed, the episodes of every class
   (:func:`tsdpipe.failures.failure_table`, the ``dataset`` column holding the variant);
-- ``failure_study_seed<eval seed>_comparisons.csv``: each variant minus ``baseline`` in the share of episodes
-  failing after each phase (paired hierarchical bootstrap over seeds and episodes; the difference
-  in success is printed);
+- ``failure_study_seed<eval seed>_comparisons.csv``: each variant minus ``--reference``
+  (``baseline``) in the share of episodes failing after each phase (paired hierarchical
+  bootstrap over seeds and episodes; the difference in success is printed);
 - ``failure_study_seed<eval seed>.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
@@ -124,6 +124,7 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--data-variant", action="append", default=[], metavar="NAME=PATH",
                         help="a variant trained on another B3 (other demos), with the recipe unchanged")
+    parser.add_argument("--reference", default="baseline", help="the variant every other one is compared with")
     parser.add_argument("--work", default=str(REPO / ".cache" / "failure_study"))
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     args = parser.parse_args(argv)
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
     episodes = episode_rows(paths)
     table = failure_table(episodes)
     names = [v.name for v in variants]
-    pairs = [(n, "baseline") for n in names if n != "baseline"] if "baseline" in names else []
+    pairs = [(n, args.reference) for n in names if n != args.reference] if args.reference in names else []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"failure_study_seed{args.eval_seed}"
@@ -166,10 +167,10 @@ def main(argv=None) -> int:
     with_rate = pooled.pivot_table(index="dataset", columns="class", values="count", aggfunc="sum", fill_value=0)
     print(with_rate.reindex([n for n in names if n in with_rate.index]).to_string())
     for _, row in success.iterrows():
-        print(f"{row.dataset_a} - baseline: success {100 * row['diff']:+.1f} pp [{100 * row.ci_low:+.1f}, "
+        print(f"{row.dataset_a} - {row.dataset_b}: success {100 * row['diff']:+.1f} pp [{100 * row.ci_low:+.1f}, "
               f"{100 * row.ci_high:+.1f}]")
     for _, row in phases.iterrows():
-        print(f"{row.dataset_a} - baseline: failed after {row.stopped_after} {100 * row['diff']:+.1f} pp "
+        print(f"{row.dataset_a} - {row.dataset_b}: failed after {row.stopped_after} {100 * row['diff']:+.1f} pp "
               f"[{100 * row.ci_low:+.1f}, {100 * row.ci_high:+.1f}]")
     return 0
 

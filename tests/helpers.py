@@ -28,7 +28,7 @@ from PIL import Image
 from policy.config import PolicyConfig
 from tsdcore import robomimic_io, sim
 from tsdcore.validate import validate_demo_file
-from tsdpipe.reports import manifest_entry
+from tsdpipe.reports import manifest_entry, read_failure_table
 
 
 # ----------------------------------------------------------------------------------------------
@@ -117,7 +117,7 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     pairs = [pair for pair in (["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]) if set(pair) <= set(names)]
     assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == pairs
     assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
-    failures = pd.read_csv(res / "tables" / "failures.csv", keep_default_na=False)
+    failures = read_failure_table(res / "tables" / "failures.csv")
     assert sorted(failures["dataset"].unique()) == sorted(names)
     assert "unclassified" not in set(failures["class"])  # every evaluation records its phases
     per_policy = failures.groupby(["task", "dataset", "seed"])
@@ -133,7 +133,8 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
             assert figure.read_bytes()[:5] == b"%PDF-"
     assert len(list((work / "figures" / "smoke").rglob("*.png"))) == 9
     summary = (res / "summary.md").read_text()
-    assert "## lift" in summary and "Failures (furthest phase reached" in summary and all(f"| {name}" in summary or f" {name} |" in summary for name in names)
+    assert "## lift" in summary and "Failures (furthest phase reached" in summary
+    assert all(f"| {name}" in summary or f" {name} |" in summary for name in names)
     manifest = json.loads((res / "manifest.json").read_text())
     assert manifest["config"]["results_dir"] == "results/smoke"
     listed = set(manifest["artifacts"])

@@ -250,9 +250,8 @@ class EpisodeTracker:
         self.hands: deque = deque(maxlen=STALL_WINDOW_STEPS)
         self._env = env
 
-    def update(self, env=None) -> None:
+    def update(self, env) -> None:
         """Check every phase's predicate and record the hands, after one control step."""
-        env = self._env if env is None else env
         self.steps += 1
         for name, holds in self.probe.flags(env).items():
             if holds and self.first_steps[name] is None:

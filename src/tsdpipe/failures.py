@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from tsdcore.phases import FAILURE_CLASSES, START, phases_of
-from tsdpipe.comparisons import COMPARISONS, paired_bootstrap
+from tsdpipe.comparisons import COMPARISONS, outcome_matrix, paired_bootstrap
 from tsdpipe.registry import sort_by_dataset
 
 SUCCESS, UNCLASSIFIED = "success", "unclassified"
@@ -92,8 +92,7 @@ def pooled_classes(table: pd.DataFrame) -> pd.DataFrame:
 def _stop_matrix(side: pd.DataFrame, phase: str) -> np.ndarray:
     """(seeds, episodes) 1 where the episode failed having got no further than ``phase``."""
     stopped = (~side["success"].astype(bool)) & (side["phase"] == phase)
-    table = side.assign(stopped=stopped).pivot(index="seed", columns="episode", values="stopped")
-    return table.to_numpy(dtype=float)
+    return outcome_matrix(side.assign(success=stopped))
 
 
 def failure_comparisons(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS) -> pd.DataFrame:

@@ -116,7 +116,7 @@ class CanExpert(Expert):
         can_pos = lambda: _body_pos(env, can)  # noqa: E731
         # Set down near the quadrant's corner nearest to the robot (the far corner is out of reach,
         # the centre at its edge), clear of the bin's dividers: ``low`` is where they cross, and a
-        # can lowered onto one (10 cm high, 1 cm thick) is wrenched out of the hand and rolls into
+        # can lowered onto one (10 cm high, 2 cm thick) is wrenched out of the hand and rolls into
         # the next compartment, the commonest failure of Can policies (README, "Why episodes fail").
         low = env.target_bin_placements[env.object_id][:2] - env.bin_size[:2] / 4.0
         goal_xy = low + np.array([rng.uniform(0.055, 0.085), rng.uniform(0.06, 0.095)])

@@ -6,7 +6,7 @@
 Both runs must have made the same files under the results and figures folders, and each file
 must be the same byte for byte, except where a file records how long something took:
 
-- JSON files are compared as data without their top-level timing fields (tsdpipe.reports.TIMING_KEYS);
+- JSON files are compared as data without their top-level timing fields (tsdpipe.reports.tables.TIMING_KEYS);
   every other field (episode outcomes, frame counts, curves, ...) must be equal;
 - manifest.json: its config and code fields, its list of artifacts, and the size and sha256 of
   every artifact compared byte for byte here (those of the JSON files above record timings);
@@ -24,7 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-from tsdpipe.reports import TIMING_KEYS, without_timings  # one list of timing fields
+from tsdpipe.reports.tables import TIMING_KEYS, without_timings  # one list of timing fields
 
 SKIP = {"logs/": "stderr logs of the rules", "checkpoint.pt": "resume state, holds the wall time"}
 

@@ -80,7 +80,7 @@ def train(data: Path, run: Path, seed: int, steps: int) -> float:
 
 
 def run_cell(task: str, dataset: str, budget: float | None, seed: int, args) -> dict:
-    from tsdpipe.reports import wilson_interval
+    from tsdpipe.reports.tables import wilson_interval
 
     cell = cell_dir(args.work, task, dataset, budget, seed)
     result = cell / f"cell_eval{args.eval_seed}_{args.episodes}_steps{args.train_steps}.json"
@@ -128,7 +128,7 @@ def write_csv(rows: list[dict], path: Path) -> None:
 def plot(rows: list[dict], path: Path) -> None:
     from tsdcore.figure_file import save_png  # sets the Agg backend first
     import matplotlib.pyplot as plt
-    from tsdpipe.reports import wilson_interval
+    from tsdpipe.reports.tables import wilson_interval
 
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     if not tasks:

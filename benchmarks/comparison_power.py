@@ -3,7 +3,7 @@
 Reads the evaluations of two datasets of one task from a results folder (the per-episode
 outcomes of ``results/{task}/eval/{dataset}/seed*.json``) and projects, for a grid of seeds per
 dataset and shared episodes, the half-width of ``comparisons.csv``'s 95% interval
-(``tsdpipe.comparisons.projected_half_width``) with the cost of such an experiment in core-hours
+(``tsdpipe.reports.comparisons.projected_half_width``) with the cost of such an experiment in core-hours
 (a training's wall time from ``train.json``, one thread; an evaluation's wall time times its
 workers, per episode: what the jobs occupied, an upper bound on their CPU). Prints
 one line per grid point and writes a CSV:
@@ -28,8 +28,8 @@ HERE = Path(__file__).resolve().parent
 def measured(results: Path, task: str, dataset: str) -> tuple[np.ndarray, float, float]:
     """(seeds, episodes) outcomes, training core-s per seed and evaluation core-s per episode."""
     from tsdcore.cli_util import read_json
-    from tsdpipe.comparisons import outcome_matrix
-    from tsdpipe.reports import episode_rows, read_evaluation
+    from tsdpipe.reports.comparisons import outcome_matrix
+    from tsdpipe.reports.tables import episode_rows, read_evaluation
 
     evals = sorted(glob.glob(str(results / task / "eval" / dataset / "seed*.json")))
     if not evals:
@@ -47,7 +47,7 @@ def measured(results: Path, task: str, dataset: str) -> tuple[np.ndarray, float,
 
 
 def main(argv=None) -> int:
-    from tsdpipe.comparisons import paired_bootstrap, projected_half_width
+    from tsdpipe.reports.comparisons import paired_bootstrap, projected_half_width
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--results", type=Path, default=Path("results"))

@@ -1,6 +1,6 @@
 """Scripted expert floors: attempts that succeed, demo lengths and replays, per (task, seed).
 
-Every attempt of the expert is run (``tsdpipe.scripted.record_demo``, the environment's own
+Every attempt of the expert is run (``tsdpipe.demos.scripted.record_demo``, the environment's own
 success check), not only until enough demos are kept, so the success share is over all
 attempts; the kept demos are then replayed from their recorded initial states on a fresh
 environment (``replay_check``). One JSON line per seed:
@@ -20,7 +20,7 @@ import numpy as np
 
 def floors(task: str, attempts: int, seed: int) -> dict:
     from tsdcore import sim
-    from tsdpipe.scripted import env_seed, expert_seed, record_demo, replay_check
+    from tsdpipe.demos.scripted import env_seed, expert_seed, record_demo, replay_check
 
     started = time.perf_counter()
     env = sim.make_env(sim.env_args_for(task), seed=env_seed(task, seed))

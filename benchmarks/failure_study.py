@@ -10,7 +10,7 @@ and each episode is classed by the phase it failed after and how (:mod:`tsdcore.
 Printed, and written to ``--out``:
 
 - ``failure_study_seed<eval seed>.csv``: per variant and training seed, the episodes of every class
-  (:func:`tsdpipe.failures.failure_table`, the ``dataset`` column holding the variant);
+  (:func:`tsdpipe.reports.failures.failure_table`, the ``dataset`` column holding the variant);
 - ``failure_study_seed<eval seed>_comparisons.csv``: each variant minus ``--reference``
   (``baseline``) in the share of episodes failing after each phase (paired hierarchical
   bootstrap over seeds and episodes; the difference in success is printed);
@@ -131,10 +131,10 @@ def main(argv=None) -> int:
 
     from tsdcore.figure_file import save_png
     from tsdcore.phases import PHASES
-    from tsdpipe.comparisons import comparison_table
-    from tsdpipe.failures import failure_comparisons, failure_table, pooled_classes
-    from tsdpipe.figures import failure_bars
-    from tsdpipe.reports import episode_rows
+    from tsdpipe.reports.comparisons import comparison_table
+    from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes
+    from tsdpipe.reports.figures import failure_bars
+    from tsdpipe.reports.tables import episode_rows
 
     chosen = [v for v in args.variants.split(",") if v]
     unknown = [v for v in chosen if v not in VARIANTS]

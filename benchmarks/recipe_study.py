@@ -299,7 +299,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if 0 <= args.eval_seed <= 9:
         raise SystemExit("--eval-seed 0-9 are the final tables' seeds; use another (default 1000)")
-    from tsdpipe.reports import wilson_interval
+    from tsdpipe.reports.tables import wilson_interval
 
     csv_path, png_path = args.out / "recipe_study.csv", args.out / "recipe_study.png"
     rows = read_rows(csv_path)

@@ -15,23 +15,20 @@ from snakemake.utils import min_version, validate
 min_version("9.0")
 
 from tsdcore import interrupts
-from tsdpipe import codedigest, runlock
-from tsdpipe.config import (
-    coerce_strings,
-    config_errors,
-    cross_field_errors,
-    load_schema,
-)
-from tsdpipe.registry import (
+from tsdcore.settings import schema_errors
+from tsdpipe.datasets.registry import (
     EXPANSION_DATASETS,
     FULL_DATASETS,
+    SCHEMA_PATH,
     SLICED_DATASETS,
     BuildParams,
     ExpansionParams,
+    config_schema,
 )
+from tsdpipe.workflow import codedigest, runlock
+from tsdpipe.workflow.config import coerce_strings, cross_field_errors
 
 REPO = Path(workflow.basedir)
-SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
 
 def stop_on(problems):
@@ -41,17 +38,16 @@ def stop_on(problems):
 
 # Stop before any job on an unknown key or a bad value, with one line per problem; then let
 # Snakemake's validation fill the defaults, and check what spans sections.
-_schema = load_schema(SCHEMA)
-coerce_strings(config, _schema)
-stop_on(config_errors(config, _schema))
-validate(config, str(SCHEMA), set_default=True)
+coerce_strings(config, config_schema())
+stop_on(schema_errors(config, config_schema()))
+validate(config, str(SCHEMA_PATH), set_default=True)
 stop_on(cross_field_errors(config))
 
 # The main process of a real run (not a dry run, not a job of a cluster run).
 RUNNING = workflow.is_main_process and not workflow.output_settings.dryrun
 
 # A kernel lock per working directory: a second live run stops here, and lock files left by a
-# killed run are removed, so a rerun after SIGKILL needs no `--unlock` (tsdpipe/runlock.py).
+# killed run are removed, so a rerun after SIGKILL needs no `--unlock` (tsdpipe/workflow/runlock.py).
 if RUNNING:
     try:
         for _stale in runlock.claim(os.getcwd()):
@@ -108,7 +104,7 @@ def code_digest(module):
     Snakemake's cache key hashes a shell command's text, not the modules it runs: this digest of
     every source file the module imports (transitively, found from its import statements) and
     of requirements.lock makes a code change recompute the rule, and reverting it hit the cache
-    (tsdpipe/codedigest.py).
+    (tsdpipe/workflow/codedigest.py).
     """
     try:
         return codedigest.code_digest([module], REPO)
@@ -158,7 +154,7 @@ def set_options(values):
 
 
 def settings_options(section, settings_class):
-    """`--set` options for the fields of a settings class (tsdpipe/registry.py) from a config section."""
+    """`--set` options for the fields of a settings class (tsdpipe/datasets/registry.py) from a config section."""
     return " ".join(
         set_options(
             {f.name: section[f.name] for f in dataclasses.fields(settings_class)}
@@ -172,7 +168,7 @@ def dataset_options():
 
 
 def expansion_options():
-    """The expansion budget options of `python -m tsdpipe.expansion build`."""
+    """The expansion budget options of `python -m tsdpipe.datasets.expansion build`."""
     return settings_options(config["datasets"]["expansion"], ExpansionParams)
 
 

@@ -36,7 +36,7 @@ rule dataset:
         " --out {output.data} --row {output.row} 2> {log}"
 
 
-EXPANSION_CODE = code_digest("tsdpipe.expansion")
+EXPANSION_CODE = code_digest("tsdpipe.datasets.expansion")
 
 
 rule expansion_datasets:
@@ -69,7 +69,7 @@ rule expansion_datasets:
         expansion=expansion_options(),
         code=EXPANSION_CODE,
     shell:
-        "python -m tsdpipe.expansion build --task {params.task} --demos {input.demos}"
+        "python -m tsdpipe.datasets.expansion build --task {params.task} --demos {input.demos}"
         " --saliency {input.saliency} {params.options} {params.expansion}"
         " --out-salient {output.salient} --row-salient {output.salient_row}"
         " --out-full {output.full} --row-full {output.full_row} --report {output.report}"

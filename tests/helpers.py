@@ -28,7 +28,7 @@ from PIL import Image
 from policy.config import PolicyConfig
 from tsdcore import robomimic_io, sim
 from tsdcore.validate import validate_demo_file
-from tsdpipe.reports import manifest_entry, read_failure_table
+from tsdpipe.reports.tables import manifest_entry, read_failure_table
 
 
 # ----------------------------------------------------------------------------------------------

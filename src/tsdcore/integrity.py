@@ -11,7 +11,7 @@ artifact, its sidecar and the cache entries they link to, so the next run rebuil
 those (and what depends on them).
 
 Files without a sidecar (a file made by hand, a download) are used as they are: downloads are
-verified against ``downloads.lock.json`` instead (:mod:`tsdpipe.download`).
+verified against ``downloads.lock.json`` instead (:mod:`tsdpipe.demos.download`).
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ mapping by :func:`from_mapping`, which converts each value to its field's annota
 :func:`coerce`. A value may be typed already (from YAML or JSON) or a string (from a command line,
 or nested in ``snakemake --config``, which delivers nested numbers as strings); a string is read
 as YAML unless the field wants a string. :func:`parse_value` is that reading, shared with the
-workflow's schema-driven coercion (:func:`tsdpipe.config.coerce_strings`).
+workflow's schema-driven coercion (:func:`tsdpipe.workflow.config.coerce_strings`).
+:func:`schema_errors` checks values against a JSON schema with one readable line per problem.
 """
 
 from __future__ import annotations
@@ -14,9 +15,12 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import yaml
+
+if TYPE_CHECKING:
+    import jsonschema
 
 
 def parse_value(text: str) -> Any:
@@ -141,3 +145,32 @@ def from_mapping(cls, values: Mapping[str, Any] | None, *, what: str, base: Any 
     if base is not None:
         return dataclasses.replace(base, **converted)
     return cls(**converted)
+
+
+def _location(error: jsonschema.ValidationError) -> str:
+    return ".".join(str(p) for p in error.absolute_path) or "<top level>"
+
+
+def _describe(error: jsonschema.ValidationError) -> str:
+    where = _location(error)
+    schema = error.schema
+    if error.validator == "additionalProperties":
+        allowed = sorted(schema.get("properties", {}))
+        unknown = sorted(set(error.instance) - set(allowed))
+        return f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(allowed)}"
+    if error.validator == "enum":
+        return f"{where}: {error.instance!r} is not allowed; choose one of {schema['enum']}"
+    if error.validator == "type":
+        return f"{where}: {error.instance!r} should be of type {schema['type']}"
+    if error.validator in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+        return f"{where}: {error.instance!r} violates {error.validator} {error.validator_value}"
+    return f"{where}: {error.message}"
+
+
+def schema_errors(values: dict, schema: dict) -> list[str]:
+    """One line per violation of the schema, e.g. ``demos: unknown key(s) 'n_demo'; allowed: ...``."""
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(schema)
+    errors = sorted(validator.iter_errors(values), key=lambda e: list(map(str, e.absolute_path)))
+    return [_describe(e) for e in errors]

@@ -10,7 +10,8 @@ from tsd.__main__ import main as tsd_main
 from tsdcore.saliency_file import read_arm, read_masks
 from tsd.synthetic import make_demos
 from tsdcore import robomimic_io
-from tsdpipe import datasets, download
+from tsdpipe.datasets import build as datasets
+from tsdpipe.demos import download
 from tsdcore.cli_util import run_cli
 
 

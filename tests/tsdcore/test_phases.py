@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tsdcore import phases, sim
-from tsdpipe.scripted import generate_demos
+from tsdpipe.demos.scripted import generate_demos
 
 HORIZON = 300
 

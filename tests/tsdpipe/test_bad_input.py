@@ -22,10 +22,10 @@ from policy.train import train
 from tsd.__main__ import main as tsd_main
 from tsdcore import integrity, robomimic_io
 from tsdcore.cli_util import run_cli
-from tsdpipe.datasets import main as datasets_main
-from tsdpipe.demos import main as demos_main
-from tsdpipe.expansion import main as expansion_main
-from tsdpipe.reports import main as reports_main
+from tsdpipe.datasets.build import main as datasets_main
+from tsdpipe.demos.cli import main as demos_main
+from tsdpipe.datasets.expansion import main as expansion_main
+from tsdpipe.reports.tables import main as reports_main
 from tsdcore.sim import env_args_for
 
 T = 30

@@ -3,7 +3,7 @@
 The probe of issue 14, with real Snakemake: copy the tracked files to a temporary clone, load the
 workflow with Snakemake's API under configs/smoke.yaml (dry run) and record each cached rule's
 params; then append a comment line to one module at a time, reload, and see which rules' params
-changed. The modules a rule needs are found independently of :mod:`tsdpipe.codedigest`, by the
+changed. The modules a rule needs are found independently of :mod:`tsdpipe.workflow.codedigest`, by the
 standard library's :mod:`modulefinder` run on the module of the rule's ``python -m MODULE``.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from helpers import copy_repository
-from tsdpipe.codedigest import code_digest, module_files
+from tsdpipe.workflow.codedigest import code_digest, module_files
 
 
 def _write(root: Path, files: dict[str, str]) -> None:

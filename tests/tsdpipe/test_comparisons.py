@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tsdpipe import comparisons, reports
+from tsdpipe.reports import comparisons
+from tsdpipe.reports import tables as reports
 
 
 def test_identical_outcomes():

@@ -5,23 +5,24 @@ from __future__ import annotations
 import yaml
 
 from helpers import REPO
-from tsdpipe.config import config_errors, load_schema
+from tsdcore.settings import schema_errors
+from tsdpipe.datasets.registry import config_schema
 
-SCHEMA = load_schema(REPO / "schemas" / "config.schema.yaml")
+SCHEMA = config_schema()
 
 
 def test_shipped_configs_are_valid():
     for path in [REPO / "config.yaml", *sorted((REPO / "configs").glob("*.yaml"))]:
-        assert config_errors(yaml.safe_load(path.read_text()), SCHEMA) == [], path
+        assert schema_errors(yaml.safe_load(path.read_text()), SCHEMA) == [], path
 
 
 def test_unknown_key_is_named_with_the_allowed_ones():
-    (problem,) = config_errors({"demos": {"n_demo": 3}}, SCHEMA)
+    (problem,) = schema_errors({"demos": {"n_demo": 3}}, SCHEMA)
     assert "demos" in problem and "'n_demo'" in problem and "n_demos" in problem
 
 
 def test_bad_values_are_named():
-    problems = config_errors({"tasks": ["lift", "pour"], "demos": {"source": "web", "n_demos": 1}}, SCHEMA)
+    problems = schema_errors({"tasks": ["lift", "pour"], "demos": {"source": "web", "n_demos": 1}}, SCHEMA)
     text = "\n".join(problems)
     assert "tasks.1: 'pour' is not allowed" in text
     assert "demos.source: 'web' is not allowed" in text
@@ -45,7 +46,7 @@ def test_snakemake_stops_before_any_job_and_fills_defaults(tmp_path, snakemake_r
 
 
 def test_command_line_strings_become_the_types_the_schema_wants():
-    from tsdpipe.config import coerce_strings
+    from tsdpipe.workflow.config import coerce_strings
 
     config = {"demos": {"n_demos": "5", "source": "scripted", "robomimic": {"base_url": "7"}}, "tasks": ["lift"]}
     coerce_strings(config, SCHEMA)
@@ -53,11 +54,11 @@ def test_command_line_strings_become_the_types_the_schema_wants():
     assert config["demos"]["n_demos"] == 5 and config["demos"]["robomimic"]["base_url"] == "7"
     bad = {"demos": {"n_demos": "five"}}
     coerce_strings(bad, SCHEMA)
-    assert config_errors(bad, SCHEMA) == ["demos.n_demos: 'five' should be of type integer"]
+    assert schema_errors(bad, SCHEMA) == ["demos.n_demos: 'five' should be of type integer"]
 
 
 def test_schema_lists_exactly_the_datasets_the_code_builds():
-    from tsdpipe.datasets import DATASETS
+    from tsdpipe.datasets.build import DATASETS
 
     names = SCHEMA["properties"]["datasets"]["properties"]["names"]
     assert names["items"]["enum"] == list(DATASETS)
@@ -106,7 +107,7 @@ def test_episode_bounds_agree_with_the_evaluation_seed_spacing():
 
     assert SCHEMA["$defs"]["episodes"]["maximum"] == EPISODES_PER_EVAL_SEED
     too_many = {"policy": {"episodes": EPISODES_PER_EVAL_SEED + 1, "tasks": {"can": {"episodes": 0}}}}
-    problems = config_errors(too_many, SCHEMA)
+    problems = schema_errors(too_many, SCHEMA)
     assert any("policy.episodes" in p for p in problems) and any("policy.tasks.can.episodes" in p for p in problems)
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tsdpipe import datasets as ds
-from tsdpipe import selection as sel
+from tsdpipe.datasets import build as ds
+from tsdpipe.datasets import selection as sel
 from tsdcore import robomimic_io as rio
 from helpers import make_demo
 

@@ -1,8 +1,8 @@
-"""tsdpipe.download against a Hub stand-in on 127.0.0.1 that misbehaves on purpose.
+"""tsdpipe.demos.download against a Hub stand-in on 127.0.0.1 that misbehaves on purpose.
 
-Every case runs twice: through :func:`tsdpipe.download.hub_download` (huggingface_hub's
+Every case runs twice: through :func:`tsdpipe.demos.download.hub_download` (huggingface_hub's
 ``hf_hub_download``, endpoint set to the local server) and through
-:func:`tsdpipe.download.download` (a plain URL on the same server). See ``loopback_hub`` for
+:func:`tsdpipe.demos.download.download` (a plain URL on the same server). See ``loopback_hub`` for
 the server and its failure modes.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from huggingface_hub import hf_hub_url
 
 from helpers import COMMIT, DROP_AFTER, Server, hub_env
-from tsdpipe import download as dl
+from tsdpipe.demos import download as dl
 
 SIZE = 300_000  # bytes served; several socket reads, well under a second on loopback
 TRUNCATE_AT = SIZE - 50_000  # a truncating server never sends bytes past this offset

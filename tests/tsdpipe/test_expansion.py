@@ -10,12 +10,12 @@ import h5py
 import numpy as np
 import pytest
 
-from tsdpipe import datasets as ds
-from tsdpipe import selection as sel
-from tsdpipe import expansion as ex
+from tsdpipe.datasets import build as ds
+from tsdpipe.datasets import selection as sel
+from tsdpipe.datasets import expansion as ex
 from tsdcore import robomimic_io as rio
 from tsdcore import sim
-from tsdpipe import scripted
+from tsdpipe.demos import scripted
 
 SEED = 3
 
@@ -82,7 +82,7 @@ def test_full_masks_take_whole_demos_then_a_prefix_exactly():
 
 def test_expansion_names_are_not_built_from_masks():
     assert set(ex.EXPANSION_NAMES) <= set(ds.DATASETS) and not set(ex.EXPANSION_NAMES) & set(ds.SLICED_DATASETS)
-    with pytest.raises(ValueError, match="tsdpipe.expansion"):
+    with pytest.raises(ValueError, match="tsdpipe.datasets.expansion"):
         ds.build("unused.hdf5", None, ex.SALIENT, "unused_out.hdf5", ds.BuildParams())
 
 

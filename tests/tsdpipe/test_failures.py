@@ -9,7 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tsdpipe import failures, figures, reports
+from tsdpipe.reports import failures
+from tsdpipe.reports import figures
+from tsdpipe.reports import tables as reports
 
 EPISODES = 60
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from tsdpipe import figures
+from tsdpipe.reports import figures
 
 
 def _pooled(names: list[str]) -> pd.DataFrame:

@@ -1,4 +1,4 @@
-"""Dataset names and settings derived from the config schema (tsdpipe/registry.py)."""
+"""Dataset names and settings derived from the config schema (tsdpipe/datasets/registry.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from tsdpipe import registry
+from tsdpipe.datasets import registry
 
 
 def test_dataset_settings_are_the_schema_section():

@@ -7,7 +7,7 @@ import json
 import pandas as pd
 import pytest
 
-from tsdpipe import reports
+from tsdpipe.reports import tables as reports
 
 
 def test_wilson_interval_matches_the_closed_form():

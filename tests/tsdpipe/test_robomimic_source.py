@@ -19,8 +19,8 @@ import pytest
 
 from helpers import COMMIT, Server, hub_env
 from tsdcore import robomimic_io
-from tsdpipe import download
-from tsdpipe.sources import robomimic as rm
+from tsdpipe.demos import download
+from tsdpipe.demos import robomimic as rm
 from tsdcore.validate import DemoFileError, validate_demo_file
 
 LEGACY_CONTROLLER = {

@@ -12,7 +12,7 @@ import pytest
 import robosuite
 
 from tsdcore import phases, sim
-from tsdpipe.scripted import EXPERTS, generate_demos, replay_check
+from tsdpipe.demos.scripted import EXPERTS, generate_demos, replay_check
 
 SEED = 7
 TASKS = sorted(sim.TASKS)

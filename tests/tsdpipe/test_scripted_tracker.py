@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tsdcore import sim
-from tsdpipe.scripted.core import Arm, Phase, PhaseTracker, interpolate_rotation, rotvec
+from tsdpipe.demos.scripted.core import Arm, Phase, PhaseTracker, interpolate_rotation, rotvec
 
 
 def _angle_between(R0: np.ndarray, R1: np.ndarray) -> float:

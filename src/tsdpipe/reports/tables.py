@@ -6,10 +6,10 @@ success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, 
           success_rate) from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``);
           ``seed`` is the training seed
 comparisons  results/tables/comparisons.csv: paired differences between datasets
-          (:mod:`tsdpipe.comparisons`)
+          (:mod:`tsdpipe.reports.comparisons`)
 failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
           and how) and failure_comparisons.csv (paired differences of those shares;
-          :mod:`tsdpipe.failures`)
+          :mod:`tsdpipe.reports.failures`)
 summary   results/summary.md: per task, frames and success of every dataset side by side
 figures   success vs frames per task, ablation and expansion bars, comparisons' forest plot,
           failure classes per task (PNG and PDF)
@@ -34,9 +34,9 @@ import pandas as pd
 
 from tsdcore.cli_util import read_json
 from tsdcore.phases import PHASES
-from tsdpipe.comparisons import comparison_table, sentence
-from tsdpipe.failures import failure_comparisons, failure_table, pooled_classes, task_paragraph
-from tsdpipe.registry import DATASETS, sort_by_dataset
+from tsdpipe.reports.comparisons import comparison_table, sentence
+from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes, task_paragraph
+from tsdpipe.datasets.registry import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
 EVAL_KEYS = ("task", "train_seed", "eval_seed", "episodes", "successes", "success_rate", "per_episode")
@@ -107,7 +107,7 @@ def pooled_success(success: pd.DataFrame) -> pd.DataFrame:
 def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: pd.DataFrame | None = None,
                      failures: pd.DataFrame | None = None, failure_comparisons: pd.DataFrame | None = None) -> str:
     """The paper-shaped summary: one table per task, datasets side by side, its comparisons, then
-    how its episodes failed (``failures``: :func:`tsdpipe.failures.failure_table`)."""
+    how its episodes failed (``failures``: :func:`tsdpipe.reports.failures.failure_table`)."""
     pooled = pooled_success(success)
     lines = ["# Summary", "",
              "Frames = (observation, action) samples of the dataset. Success = pooled rate over all",
@@ -152,7 +152,7 @@ def _cmd_summary(args: argparse.Namespace) -> None:
 
 
 def _cmd_figures(args: argparse.Namespace) -> None:
-    from tsdpipe import figures
+    from tsdpipe.reports import figures
 
     frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
     pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
@@ -280,9 +280,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)
-
-
-if __name__ == "__main__":
-    from tsdcore.cli_util import run_cli
-
-    raise SystemExit(run_cli(main))

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tsdpipe.scripted.core import (
+from tsdpipe.demos.scripted.core import (
     Arm,
     closing_axis,
     Phase,

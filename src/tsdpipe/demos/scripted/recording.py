@@ -1,4 +1,4 @@
-"""Recording, re-recording and replaying scripted demos (see :mod:`tsdpipe.scripted`)."""
+"""Recording, re-recording and replaying scripted demos (see :mod:`tsdpipe.demos.scripted`)."""
 
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 
 from tsdcore import sim
 from tsdcore.robomimic_io import Demo
-from tsdpipe.scripted.tasks import EXPERTS
+from tsdpipe.demos.scripted.tasks import EXPERTS
 
 _TASK_SALT = {name: i for i, name in enumerate(sim.TASKS)}
 

@@ -24,7 +24,7 @@ expert's generator in place and records ``end - start`` new samples from the dem
 at ``start``; it then runs on to check the task still succeeds.  The reseeding changes the step
 noise and phase-start choices; what the expert drew when it was built (its plan) stays.
 
-Motion model (tsdpipe.scripted.core / tasks)
+Motion model (tsdpipe.demos.scripted.core / tasks)
 --------------------------------------------
 A phase tracker in Cartesian space: each phase has a goal re-evaluated every step from the
 object poses, a minimum-jerk progress over a random duration with a random time warp, smooth
@@ -43,9 +43,9 @@ tool_hang (full-orientation goals: the frame turned upright and inserted into th
 the tool's ring tilted over the hook's prong; grasped objects steered through their own pose).
 """
 
-from tsdpipe.scripted.recording import (ReplayMismatch, continuation_seed, env_seed, expert_seed,
+from tsdpipe.demos.scripted.recording import (ReplayMismatch, continuation_seed, env_seed, expert_seed,
                                         generate_demos, record_demo, record_interval, replay_check)
-from tsdpipe.scripted.tasks import EXPERTS
+from tsdpipe.demos.scripted.tasks import EXPERTS
 
 __all__ = ["generate_demos", "replay_check", "EXPERTS", "record_demo", "record_interval",
            "continuation_seed", "env_seed", "expert_seed", "ReplayMismatch"]

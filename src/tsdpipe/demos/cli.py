@@ -19,11 +19,11 @@ from pathlib import Path
 from typing import Sequence
 
 from tsdcore import robomimic_io, sim
-from tsdcore.cli_util import dispatch, run_cli, write_json
+from tsdcore.cli_util import dispatch, write_json
 
 
 def _cmd_scripted(args: argparse.Namespace) -> None:
-    from tsdpipe.scripted import generate_demos
+    from tsdpipe.demos.scripted import generate_demos
     from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
@@ -40,7 +40,7 @@ def _cmd_scripted(args: argparse.Namespace) -> None:
 
 
 def _cmd_robomimic(args: argparse.Namespace) -> None:
-    from tsdpipe.sources.robomimic import fetch_robomimic, import_robomimic
+    from tsdpipe.demos.robomimic import fetch_robomimic, import_robomimic
     from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
@@ -61,7 +61,7 @@ def _cmd_validate(args: argparse.Namespace) -> None:
 
 
 def _cmd_replay(args: argparse.Namespace) -> None:
-    from tsdpipe.scripted import replay_check
+    from tsdpipe.demos.scripted import replay_check
     from tsdcore.validate import validate_demo_file
 
     start = time.perf_counter()
@@ -117,7 +117,3 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     return dispatch(build_parser(), argv)
-
-
-if __name__ == "__main__":
-    raise SystemExit(run_cli(main))

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 from scipy import ndimage
 
-from tsdpipe.registry import TRANSITIONAL_RULES, BuildParams, DatasetSpec, dataset_spec
+from tsdpipe.datasets.registry import TRANSITIONAL_RULES, BuildParams, DatasetSpec, dataset_spec
 
 
 def subset_indices(n_demos: int, a_fraction: float, seed: int) -> np.ndarray:
@@ -206,7 +206,7 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
     were dropped. A random baseline matches its condensed dataset's count after that drop.
     """
     if spec.kind == "expansion":
-        raise ValueError(f"{spec.name} is built by `python -m tsdpipe.expansion build`, not from masks alone")
+        raise ValueError(f"{spec.name} is built by `python -m tsdpipe.datasets.expansion build`, not from masks alone")
     if spec.kind == "full":
         return drop_short_runs([np.ones(n, dtype=bool) for n in lengths], params.min_segment_frames)
     if not any(np.asarray(m).any() for m in [*precise, *agile]):

@@ -1,7 +1,7 @@
 """Dataset expansion (paper section 4): from a small base set, extra data around salient intervals.
 
-``python -m tsdpipe.expansion build`` writes two datasets of a task, each a standalone Robomimic
-file written by :func:`tsdpipe.datasets.write_segments` like every other dataset:
+``python -m tsdpipe.datasets.expansion build`` writes two datasets of a task, each a standalone Robomimic
+file written by :func:`tsdpipe.datasets.build.write_segments` like every other dataset:
 
 ``A3_expand_salient``
     ``A3`` (the base subset A, whole trajectories) plus *new recordings of salient intervals*.
@@ -51,8 +51,9 @@ import numpy as np
 
 from tsdcore import robomimic_io
 from tsdcore.validate import validate_demo_file
-from tsdpipe import datasets, selection
-from tsdpipe.registry import BuildParams, ExpansionParams, dataset_spec, settings_from_args
+from tsdpipe.datasets import build as dataset_build
+from tsdpipe.datasets import selection
+from tsdpipe.datasets.registry import BuildParams, ExpansionParams, dataset_spec, settings_from_args
 
 SALIENT = "A3_expand_salient"
 FULL = "A3_expand_full"
@@ -175,7 +176,7 @@ def record_plan(demo_file: str | Path, task: str, plan: Sequence[Interval], seed
     from tqdm import tqdm
 
     from tsdcore import sim
-    from tsdpipe import scripted
+    from tsdpipe.demos import scripted
 
     env_args = robomimic_io.read_env_args(demo_file)
     names = robomimic_io.list_demos(demo_file)
@@ -237,7 +238,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
           *, progress: bool = False) -> dict:
     """Build both expansion datasets of a task; return the report (rows of both under ``rows``)."""
     start_time = time.perf_counter()
-    names, lengths, precise, agile, source_sha, saliency_sha = datasets.read_source(demo_file, saliency_file)
+    names, lengths, precise, agile, source_sha, saliency_sha = dataset_build.read_source(demo_file, saliency_file)
     if expansion.max_new_frames is not None and expansion.max_new_frames < 1:
         raise ValueError(f"datasets.expansion.max_new_frames must be >= 1 or null, got {expansion.max_new_frames}")
     base = selection.subset_indices(len(names), params.a_fraction, params.seed)
@@ -258,10 +259,10 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
     base_names = [names[i] for i in base]
     base_keep, base_dropped = selection.kept_masks(dataset_spec("A3"), [lengths[i] for i in base],
                                                   [precise[i] for i in base], [agile[i] for i in base], params)
-    base_segments, base_sources = datasets.kept_segments(demo_file, base_names, base_keep)
+    base_segments, base_sources = dataset_build.kept_segments(demo_file, base_names, base_keep)
     n_base = int(sum(d.num_samples for d in base_segments))
     full_keep = full_masks([lengths[i] for i in order_all], n_new, params.min_segment_frames)
-    full_segments, full_sources = datasets.kept_segments(demo_file, [names[i] for i in order_all], full_keep)
+    full_segments, full_sources = dataset_build.kept_segments(demo_file, [names[i] for i in order_all], full_keep)
     n_full = int(sum(d.num_samples for d in full_segments))
     if n_full != n_new:  # full_masks guarantees it; a mismatch is a bug, not bad input
         raise AssertionError(f"full expansion adds {n_full} frames, salient expansion {n_new}")
@@ -273,7 +274,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
     for name, extra, extra_sources, out, dropped_here in (
             (SALIENT, new_segments, new_sources, out_salient, base_dropped + dropped),
             (FULL, full_segments, full_sources, out_full, base_dropped)):
-        row = datasets.write_segments(out, [*base_segments, *extra], [*base_sources, *extra_sources], env_args,
+        row = dataset_build.write_segments(out, [*base_segments, *extra], [*base_sources, *extra_sources], env_args,
                                       params=params, file_attrs={"dataset": name, **common}, dropped=dropped_here)
         rows[name] = {"task": task, "dataset": name, **row, "base_frames": n_base, "added_frames": n_new,
                       "added_segments": len(extra)}
@@ -298,7 +299,7 @@ def build(demo_file: str | Path, saliency_file: str | Path, task: str, out_salie
 def plan_summary(demo_file: str | Path, saliency_file: str | Path, params: BuildParams,
                  expansion: ExpansionParams) -> dict:
     """What ``build`` would re-record, without the simulator: demos, intervals, frames."""
-    names, lengths, precise, agile, _, _ = datasets.read_source(demo_file, saliency_file)
+    names, lengths, precise, agile, _, _ = dataset_build.read_source(demo_file, saliency_file)
     held = held_out_indices(len(names), params.a_fraction, params.seed)
     order = held_out_order(held, expansion.held_out_share, params.seed)
     plan, dropped = plan_intervals(order, precise, agile, params.margin, params.min_segment_frames)
@@ -338,7 +339,7 @@ def _cmd_plan(args) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tsdpipe.expansion", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m tsdpipe.datasets.expansion", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
     for verb, helptext, run in (("build", "build A3_expand_salient and A3_expand_full of a task", _cmd_build),
@@ -346,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         p = verbs.add_parser(verb, help=helptext)
         p.add_argument("--demos", type=Path, required=True)
         p.add_argument("--saliency", type=Path, required=True)
-        datasets.add_settings_argument(p, BuildParams, ExpansionParams)
+        dataset_build.add_settings_argument(p, BuildParams, ExpansionParams)
         p.set_defaults(run=run)
         if verb == "build":
             p.add_argument("--task", required=True)

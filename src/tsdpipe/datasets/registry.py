@@ -1,6 +1,6 @@
 """The paper's datasets and the settings that build them, derived from the config schema.
 
-``schemas/config.schema.yaml`` is the one place where dataset names and the ``datasets`` settings
+``tsdpipe/config.schema.yaml`` is the one place where dataset names and the ``datasets`` settings
 (names, defaults, types, bounds, descriptions) are written; this module reads it, so the workflow,
 the CLIs and the code agree by construction. It imports only the standard library and ``yaml``:
 the workflow imports it on every ``snakemake`` call.
@@ -21,7 +21,7 @@ Dataset names follow one grammar: a subset letter, a kind digit and an optional 
 ``_expand_salient`` / ``_expand_full`` (on ``A3``)
     dataset expansion: ``A3`` plus new recordings of salient intervals of the held-out demos
     (B minus A) / plus as many frames of whole held-out demos. Built together by
-    :mod:`tsdpipe.expansion` (they need the simulator).
+    :mod:`tsdpipe.datasets.expansion` (they need the simulator).
 """
 
 from __future__ import annotations
@@ -35,12 +35,13 @@ from typing import Any, Mapping
 
 import yaml
 
-SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "config.schema.yaml"
+# Shipped inside the package (package data), so an installed tsdpipe finds it wherever it lives.
+SCHEMA_PATH = Path(__file__).resolve().parents[1] / "config.schema.yaml"
 
 
 @lru_cache(maxsize=None)
 def config_schema() -> dict:
-    """The workflow's config schema (``schemas/config.schema.yaml``)."""
+    """The workflow's config schema (:data:`SCHEMA_PATH`)."""
     with open(SCHEMA_PATH) as handle:
         return yaml.safe_load(handle)
 
@@ -60,7 +61,7 @@ class DatasetSpec:
     subset : ``"A"`` (base subset) or ``"B"`` (all demos).
     kind : ``"full"``, ``"tsd"`` (condensed), ``"random"`` (matched to the ``tsd`` dataset
         of the same subset and saliency classes) or ``"expansion"`` (built by
-        :mod:`tsdpipe.expansion`).
+        :mod:`tsdpipe.datasets.expansion`).
     use_precise, use_agile : which saliency classes count as salient.
     """
 
@@ -152,7 +153,7 @@ def settings_class(class_name: str, section: dict, exclude: tuple[str, ...] = ()
 BuildParams = settings_class("BuildParams", datasets_schema(), exclude=("names", "expansion"))
 # The ``datasets.expansion`` block: the budget of the expansion datasets.
 ExpansionParams = settings_class("ExpansionParams", datasets_schema()["properties"]["expansion"])
-# How the transitional frames of condensed datasets are chosen (``tsdpipe.selection.condense``).
+# How the transitional frames of condensed datasets are chosen (``tsdpipe.datasets.selection.condense``).
 TRANSITIONAL_RULES = tuple(BuildParams.schema["properties"]["transitional"]["enum"])
 
 
@@ -163,10 +164,10 @@ def settings_from_mapping(cls: type, values: Mapping[str, Any] | None, *, what: 
     against the schema's bounds and choices; ValueError naming the key otherwise.
     """
     from tsdcore.settings import from_mapping
-    from tsdpipe.config import config_errors
+    from tsdcore.settings import schema_errors
 
     params = from_mapping(cls, values, what=what)
-    problems = config_errors(dataclasses.asdict(params), cls.schema)
+    problems = schema_errors(dataclasses.asdict(params), cls.schema)
     if problems:
         raise ValueError(f"{what}: " + "; ".join(problems))
     return params

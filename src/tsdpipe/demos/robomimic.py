@@ -26,7 +26,7 @@ pipeline's task ids, see :data:`tsdcore.sim.TASKS`).
 
 Files land in ``{data_dir}/{version}/{task}/ph/<file>``; their sizes and sha256 are recorded in
 ``{data_dir}/downloads.lock.json`` on first download and checked on every later use
-(:mod:`tsdpipe.download`). That sha256 is what pins a file's content; :data:`HF_REVISION` pins
+(:mod:`tsdpipe.demos.download`). That sha256 is what pins a file's content; :data:`HF_REVISION` pins
 where v1.5 files are fetched from.
 """
 
@@ -44,7 +44,7 @@ import numpy as np
 from huggingface_hub import hf_hub_url
 
 from tsdcore import integrity, robomimic_io, sim
-from tsdpipe import download
+from tsdpipe.demos import download
 from tsdcore.validate import validate_demo_file
 
 
@@ -151,13 +151,13 @@ def fetch_robomimic(
         v1.5, the URL prefix for v1.4.1 (see :func:`dataset_url`).
     force : download again even if the file is present (it must still match the lock).
     progress : tqdm bar; None shows it only on a terminal.
-    download_options : passed to :func:`tsdpipe.download.hub_download` (v1.5) or
-        :func:`tsdpipe.download.download` (v1.4.1): timeouts, retries.
+    download_options : passed to :func:`tsdpipe.demos.download.hub_download` (v1.5) or
+        :func:`tsdpipe.demos.download.download` (v1.4.1): timeouts, retries.
 
     Raises
     ------
-    tsdpipe.download.OfflineError : no network; the message says how to use scripted demos.
-    tsdpipe.download.IntegrityError : the local file or the download differs from the lock.
+    tsdpipe.demos.download.OfflineError : no network; the message says how to use scripted demos.
+    tsdpipe.demos.download.IntegrityError : the local file or the download differs from the lock.
     """
     spec = dataset_version(version)
     dest = dataset_path(task, version, data_dir)
@@ -277,7 +277,7 @@ def import_robomimic(
     Raises
     ------
     tsdcore.validate.DemoFileError : ``src`` breaks the demo layout.
-    tsdpipe.download.IntegrityError : ``src`` no longer matches its lock entry.
+    tsdpipe.demos.download.IntegrityError : ``src`` no longer matches its lock entry.
     """
     src, dest = Path(src), Path(dest)
     _check_task(task)

@@ -1,6 +1,6 @@
 """Result figures across datasets (the paper's success-vs-data and ablation views).
 
-Inputs are the pooled success table of :func:`tsdpipe.reports.pooled_success` merged with
+Inputs are the pooled success table of :func:`tsdpipe.reports.tables.pooled_success` merged with
 frame counts; every function returns a matplotlib Figure.
 """
 
@@ -120,7 +120,7 @@ def dataset_bars(pooled: pd.DataFrame, names, title: str):
 def comparison_forest(comparisons: pd.DataFrame):
     """Paired differences (percentage points, 95% interval) per comparison, one panel per task.
 
-    ``comparisons`` is the table of :func:`tsdpipe.comparisons.comparison_table`; a point is
+    ``comparisons`` is the table of :func:`tsdpipe.reports.comparisons.comparison_table`; a point is
     filled where the interval excludes 0 (resolved) and hollow where it does not.
     """
     tasks = sorted(comparisons["task"].unique()) or ["(no comparisons)"]
@@ -157,13 +157,13 @@ FAILURE_HATCH = {"lost": "////", "stalled": "....", "moving": ""}
 def failure_bars(pooled: pd.DataFrame, phases: dict):
     """Share of episodes (%) per dataset by outcome, stacked, one panel per task.
 
-    ``pooled`` is :func:`tsdpipe.failures.pooled_classes`; ``phases`` maps a task to its
+    ``pooled`` is :func:`tsdpipe.reports.failures.pooled_classes`; ``phases`` maps a task to its
     ordered phases (:data:`tsdcore.phases.PHASES`). A failed episode's colour is the phase it got
     no further than (light: early, dark: late), its hatch how it ended (lost, stalled, moving);
     successes are green, on top.
     """
-    from tsdpipe.failures import START, SUCCESS, UNCLASSIFIED
-    from tsdpipe.registry import DATASETS
+    from tsdpipe.reports.failures import START, SUCCESS, UNCLASSIFIED
+    from tsdpipe.datasets.registry import DATASETS
 
     tasks = sorted(pooled["task"].unique()) or ["(no evaluations)"]
     fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, 5.2 * len(tasks)), 6.2), squeeze=False)

@@ -1,9 +1,9 @@
 """The paper's datasets (section 4) from a task's demonstrations and TSD masks.
 
-Dataset names and what each keeps: :mod:`tsdpipe.registry`; settings: :data:`BuildParams`
+Dataset names and what each keeps: :mod:`tsdpipe.datasets.registry`; settings: :data:`BuildParams`
 (config section ``datasets``, from the schema).
 
-Which frames a dataset keeps: :mod:`tsdpipe.selection`.
+Which frames a dataset keeps: :mod:`tsdpipe.datasets.selection`.
 
 Every kept contiguous run of frames (a *segment*) becomes its own demo, named contiguously
 ``demo_0 ... demo_{N-1}``, with attrs ``source_demo``, ``source_start`` and ``source_end``
@@ -22,8 +22,8 @@ from typing import Sequence
 import numpy as np
 
 from tsdcore import integrity, robomimic_io
-from tsdpipe.registry import DATASETS, SLICED_DATASETS, BuildParams, dataset_spec, settings_from_args, sort_by_dataset
-from tsdpipe.selection import kept_masks, segments, subset_indices
+from tsdpipe.datasets.registry import DATASETS, SLICED_DATASETS, BuildParams, dataset_spec, settings_from_args, sort_by_dataset
+from tsdpipe.datasets.selection import kept_masks, segments, subset_indices
 
 
 def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
@@ -137,7 +137,7 @@ def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, ou
     """
     spec = dataset_spec(name)
     if spec.kind == "expansion":
-        raise ValueError(f"{name} is built by `python -m tsdpipe.expansion build` (it needs the simulator)")
+        raise ValueError(f"{name} is built by `python -m tsdpipe.datasets.expansion build` (it needs the simulator)")
     if spec.kind != "full" and saliency_file is None:
         raise ValueError(f"{name} needs a saliency file (--saliency)")
     names, lengths_all, precise_all, agile_all, source_sha, saliency_sha = read_source(
@@ -156,7 +156,7 @@ def add_settings_argument(parser, *classes) -> None:
     names = [f.name for cls in (classes or (BuildParams,)) for f in fields(cls)]
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help=f"a setting ({', '.join(names)}); defaults and meanings: "
-                             "schemas/config.schema.yaml, section datasets")
+                             "src/tsdpipe/config.schema.yaml, section datasets")
 
 
 def _cmd_build(args) -> None:
@@ -222,9 +222,3 @@ def main(argv=None) -> int:
     from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)
-
-
-if __name__ == "__main__":
-    from tsdcore.cli_util import run_cli
-
-    raise SystemExit(run_cli(main))

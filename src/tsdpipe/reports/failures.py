@@ -3,7 +3,7 @@
 An evaluation records, per episode, its furthest phase and failure class (:mod:`tsdcore.phases`).
 Here they become ``results/tables/failures.csv`` (one row per policy and class, with its share of
 the policy's episodes), paired differences of the share stopping after each phase between the
-datasets :mod:`tsdpipe.comparisons` compares (``failure_comparisons.csv``, the same hierarchical
+datasets :mod:`tsdpipe.reports.comparisons` compares (``failure_comparisons.csv``, the same hierarchical
 bootstrap), and one paragraph per task for ``summary.md``. Classes are ``"<phase>: <how>"``
 (``"lifted: lost"``), ``success``, and ``unclassified`` for an episode recorded without a phase
 (an evaluation made before the phases were recorded).
@@ -17,8 +17,8 @@ import numpy as np
 import pandas as pd
 
 from tsdcore.phases import FAILURE_CLASSES, START, phases_of
-from tsdpipe.comparisons import COMPARISONS, outcome_matrix, paired_bootstrap
-from tsdpipe.registry import sort_by_dataset
+from tsdpipe.reports.comparisons import COMPARISONS, outcome_matrix, paired_bootstrap
+from tsdpipe.datasets.registry import sort_by_dataset
 
 SUCCESS, UNCLASSIFIED = "success", "unclassified"
 TABLE_COLUMNS = ["task", "dataset", "seed", "eval_seed", "class", "phase", "failure", "count", "episodes", "share"]
@@ -56,7 +56,7 @@ def failure_table(episodes: pd.DataFrame) -> pd.DataFrame:
     Parameters
     ----------
     episodes : one row per evaluation episode with columns ``task, dataset, seed, eval_seed,
-        episode, success, phase, failure`` (``tsdpipe.reports.episode_rows``).
+        episode, success, phase, failure`` (``tsdpipe.reports.tables.episode_rows``).
 
     Returns
     -------
@@ -98,11 +98,11 @@ def _stop_matrix(side: pd.DataFrame, phase: str) -> np.ndarray:
 def failure_comparisons(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS) -> pd.DataFrame:
     """Paired differences ``a - b`` of the share of episodes that failed after each phase.
 
-    For every pair of :data:`tsdpipe.comparisons.COMPARISONS` evaluated on the same episodes and
+    For every pair of :data:`tsdpipe.reports.comparisons.COMPARISONS` evaluated on the same episodes and
     every phase either side stopped after, the difference of pooled shares and its 95%
-    hierarchical-bootstrap interval (:func:`tsdpipe.comparisons.paired_bootstrap`: seeds drawn per
+    hierarchical-bootstrap interval (:func:`tsdpipe.reports.comparisons.paired_bootstrap`: seeds drawn per
     dataset, episodes shared). Pairs evaluated on different episodes are left out here
-    (:func:`tsdpipe.comparisons.comparison_table` already refuses them).
+    (:func:`tsdpipe.reports.comparisons.comparison_table` already refuses them).
     """
     rows = []
     for task in sorted(episodes["task"].unique()):

@@ -1,0 +1,1 @@
+"""Datasets: the registry of names and settings, frame selection, building and expansion (rules/datasets.smk)."""

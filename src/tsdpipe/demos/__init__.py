@@ -1,0 +1,1 @@
+"""Demonstrations: the scripted experts, Robomimic downloads and their import (rules/demos.smk)."""

@@ -1,0 +1,1 @@
+"""Reports: tables, paired comparisons, failure classes and figures (rules/policy.smk, rules/report.smk)."""

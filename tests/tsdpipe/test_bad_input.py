@@ -25,7 +25,7 @@ from tsdcore.cli_util import run_cli
 from tsdpipe.datasets.build import main as datasets_main
 from tsdpipe.demos.cli import main as demos_main
 from tsdpipe.datasets.expansion import main as expansion_main
-from tsdpipe.reports.tables import main as reports_main
+from tsdpipe.reports.cli import main as reports_main
 from tsdcore.sim import env_args_for
 
 T = 30

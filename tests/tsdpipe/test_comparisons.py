@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from tsdpipe.reports import comparisons
+from tsdpipe.reports import cli as reports_cli
 from tsdpipe.reports import tables as reports
 
 
@@ -111,7 +112,7 @@ def test_table_from_evaluation_files(tmp_path):
     assert "B2 − B1" in comparisons.sentence(row)
 
     out = tmp_path / "comparisons.csv"
-    assert reports.main(["comparisons", *map(str, paths), "--csv", str(out)]) == 0
+    assert reports_cli.main(["comparisons", *map(str, paths), "--csv", str(out)]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out), table, check_dtype=False)
 
 

@@ -11,6 +11,7 @@ import pytest
 
 from tsdpipe.reports import failures
 from tsdpipe.reports import figures
+from tsdpipe.reports import cli as reports_cli
 from tsdpipe.reports import tables as reports
 
 EPISODES = 60
@@ -79,7 +80,7 @@ def test_the_summary_paragraph_names_where_most_episodes_fail(evals, tmp_path):
 
 def test_the_cli_writes_both_tables_and_the_figure_reads_them_back(evals, tmp_path):
     out = tmp_path / "tables"
-    assert reports.main(["failures", *evals, "--csv", str(out / "failures.csv"),
+    assert reports_cli.main(["failures", *evals, "--csv", str(out / "failures.csv"),
                          "--comparisons-csv", str(out / "failure_comparisons.csv")]) == 0
     table = reports.read_failure_table(out / "failures.csv")
     assert table[table["class"] == "success"]["phase"].eq("").all()

@@ -1,20 +1,6 @@
-"""Tables, figures and provenance from the pipeline's outputs: ``python -m tsdpipe.reports <verb>``.
-
-Verbs
------
-success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, successes,
-          success_rate) from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``);
-          ``seed`` is the training seed
-comparisons  results/tables/comparisons.csv: paired differences between datasets
-          (:mod:`tsdpipe.reports.comparisons`)
-failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
-          and how) and failure_comparisons.csv (paired differences of those shares;
-          :mod:`tsdpipe.reports.failures`)
-summary   results/summary.md: per task, frames and success of every dataset side by side
-figures   success vs frames per task, ablation and expansion bars, comparisons' forest plot,
-          failure classes per task (PNG and PDF)
-manifest  results/manifest.json: sha256 of every artifact (and of each JSON one without its
-          timings), the config, the code version
+"""The pipeline's result tables: success per policy, pooled rates with Wilson intervals, the
+per-episode rows the comparisons and failure classes start from, the summary's Markdown, and the
+provenance manifest's entries. The verbs that write them: :mod:`tsdpipe.reports.cli`.
 
 Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
 with a 95% Wilson score interval on those pooled episodes (episodes are Bernoulli trials; the
@@ -23,7 +9,6 @@ interval covers episode-level sampling, and seeds enter only as more episodes).
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import subprocess
@@ -33,9 +18,8 @@ from typing import Sequence
 import pandas as pd
 
 from tsdcore.cli_util import read_json
-from tsdcore.phases import PHASES
-from tsdpipe.reports.comparisons import comparison_table, sentence
-from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes, task_paragraph
+from tsdpipe.reports.comparisons import sentence
+from tsdpipe.reports.failures import task_paragraph
 from tsdpipe.datasets.registry import DATASETS, sort_by_dataset
 
 SUCCESS_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episodes", "successes", "success_rate"]
@@ -142,32 +126,6 @@ def read_failure_table(path: str | Path) -> pd.DataFrame:
     return pd.read_csv(path, keep_default_na=False)
 
 
-def _cmd_summary(args: argparse.Namespace) -> None:
-    comparisons = pd.read_csv(args.comparisons) if args.comparisons else None
-    failure_comparisons = pd.read_csv(args.failure_comparisons) if args.failure_comparisons else None
-    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons,
-                            read_failure_table(args.failures) if args.failures else None, failure_comparisons)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text)
-
-
-def _cmd_figures(args: argparse.Namespace) -> None:
-    from tsdpipe.reports import figures
-
-    frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
-    pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
-    figures.save(figures.success_vs_frames(pooled), args.success_vs_frames)
-    figures.save(figures.dataset_bars(pooled, figures.ABLATIONS,
-                                      "Ablations: TSD-condensed B2 without agile / without precise segments"),
-                 args.ablations)
-    figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
-                                      "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
-                 args.expansion)
-    figures.save(figures.comparison_forest(pd.read_csv(args.comparisons)), args.forest)
-    failures = pooled_classes(read_failure_table(args.failures))
-    figures.save(figures.failure_bars(failures, PHASES), args.failure_bars)
-
-
 def git_version(repo: Path) -> dict:
     """Commit of the code that ran, and whether the work tree had changes."""
     def git(*cmd):
@@ -206,77 +164,3 @@ def manifest_entry(path: str | Path) -> dict:
             canonical = json.dumps(without_timings(data), sort_keys=True, separators=(",", ":"))
             entry["sha256_without_timings"] = hashlib.sha256(canonical.encode()).hexdigest()
     return entry
-
-
-def _cmd_manifest(args: argparse.Namespace) -> None:
-    from tsdcore.cli_util import write_json
-
-    artifacts = {str(p): manifest_entry(p) for p in sorted(args.files)}
-    config = json.loads(args.config_json) if args.config_json else None
-    write_json(args.out, {"code": git_version(Path(args.repo)), "config": config, "artifacts": artifacts})
-
-
-def _cmd_comparisons(args: argparse.Namespace) -> None:
-    table = comparison_table(episode_rows(args.evals))
-    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
-
-
-def _cmd_failures(args: argparse.Namespace) -> None:
-    episodes = episode_rows(args.evals)
-    for table, path in ((failure_table(episodes), args.csv), (failure_comparisons(episodes), args.comparisons_csv)):
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        table.to_csv(path, index=False)
-
-
-def _cmd_success(args: argparse.Namespace) -> None:
-    table = success_rows(args.evals)
-    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tsdpipe.reports", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    verbs = parser.add_subparsers(dest="verb", required=True)
-    p = verbs.add_parser("success", help="success table from evaluation JSONs")
-    p.add_argument("evals", nargs="+")
-    p.add_argument("--csv", required=True)
-    p.set_defaults(run=_cmd_success)
-    p = verbs.add_parser("comparisons", help="paired dataset differences from evaluation JSONs")
-    p.add_argument("evals", nargs="+")
-    p.add_argument("--csv", required=True)
-    p.set_defaults(run=_cmd_comparisons)
-    p = verbs.add_parser("failures", help="failure classes and their paired differences from evaluation JSONs")
-    p.add_argument("evals", nargs="+")
-    p.add_argument("--csv", required=True, help="failures.csv: episodes per policy and class")
-    p.add_argument("--comparisons-csv", required=True, help="failure_comparisons.csv: paired differences")
-    p.set_defaults(run=_cmd_failures)
-    p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
-    p.add_argument("--frames", required=True)
-    p.add_argument("--success", required=True)
-    p.add_argument("--comparisons", default=None, help="comparisons.csv (adds a sentence per comparison)")
-    p.add_argument("--failures", default=None, help="failures.csv (adds a paragraph per task)")
-    p.add_argument("--failure-comparisons", default=None, help="failure_comparisons.csv (for that paragraph)")
-    p.add_argument("--out", required=True)
-    p.set_defaults(run=_cmd_summary)
-    p = verbs.add_parser("figures", help="success vs frames, ablation and expansion bars")
-    p.add_argument("--frames", required=True)
-    p.add_argument("--success", required=True)
-    p.add_argument("--success-vs-frames", required=True, help="figure stem (writes .png and .pdf)")
-    p.add_argument("--ablations", required=True, help="figure stem (writes .png and .pdf)")
-    p.add_argument("--expansion", required=True, help="figure stem (writes .png and .pdf)")
-    p.add_argument("--comparisons", required=True, help="comparisons.csv for the forest plot")
-    p.add_argument("--forest", required=True, help="figure stem of the comparisons' forest plot")
-    p.add_argument("--failures", required=True, help="failures.csv for the failure bars")
-    p.add_argument("--failure-bars", required=True, help="figure stem of the failure classes per task")
-    p.set_defaults(run=_cmd_figures)
-    p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
-    p.add_argument("files", nargs="+")
-    p.add_argument("--config-json", default=None, help="the run's resolved configuration (JSON)")
-    p.add_argument("--repo", default=".", help="repository whose commit made the artifacts")
-    p.add_argument("--out", required=True)
-    p.set_defaults(run=_cmd_manifest)
-    from tsdcore.cli_util import dispatch
-
-    return dispatch(parser, argv)

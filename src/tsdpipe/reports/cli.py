@@ -1,0 +1,152 @@
+"""``python -m tsdpipe.reports <verb>``: tables, figures and provenance from the pipeline's outputs.
+
+Verbs
+-----
+success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, successes,
+          success_rate) from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``);
+          ``seed`` is the training seed
+comparisons  results/tables/comparisons.csv: paired differences between datasets
+          (:mod:`tsdpipe.reports.comparisons`)
+failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
+          and how) and failure_comparisons.csv (paired differences of those shares;
+          :mod:`tsdpipe.reports.failures`)
+summary   results/summary.md: per task, frames and success of every dataset side by side
+figures   success vs frames per task, ablation and expansion bars, comparisons' forest plot,
+          failure classes per task (PNG and PDF)
+manifest  results/manifest.json: sha256 of every artifact (and of each JSON one without its
+          timings), the config, the code version
+publish   the result tables and verdicts of README.md and docs/ from a results folder
+          (:mod:`tsdpipe.reports.publish`)
+
+Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
+with a 95% Wilson score interval on those pooled episodes (episodes are Bernoulli trials; the
+interval covers episode-level sampling, and seeds enter only as more episodes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from tsdcore.phases import PHASES
+from tsdpipe.reports.comparisons import comparison_table
+from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes
+from tsdpipe.reports.tables import (episode_rows, git_version, manifest_entry, pooled_success, read_failure_table,
+                                    success_rows, summary_markdown)
+
+
+def _cmd_summary(args: argparse.Namespace) -> None:
+    comparisons = pd.read_csv(args.comparisons) if args.comparisons else None
+    failure_comparisons = pd.read_csv(args.failure_comparisons) if args.failure_comparisons else None
+    text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons,
+                            read_failure_table(args.failures) if args.failures else None, failure_comparisons)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(text)
+
+
+def _cmd_figures(args: argparse.Namespace) -> None:
+    from tsdpipe.reports import figures
+
+    frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
+    pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
+    figures.save(figures.success_vs_frames(pooled), args.success_vs_frames)
+    figures.save(figures.dataset_bars(pooled, figures.ABLATIONS,
+                                      "Ablations: TSD-condensed B2 without agile / without precise segments"),
+                 args.ablations)
+    figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
+                                      "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
+                 args.expansion)
+    figures.save(figures.comparison_forest(pd.read_csv(args.comparisons)), args.forest)
+    failures = pooled_classes(read_failure_table(args.failures))
+    figures.save(figures.failure_bars(failures, PHASES), args.failure_bars)
+
+
+def _cmd_manifest(args: argparse.Namespace) -> None:
+    from tsdcore.cli_util import write_json
+
+    artifacts = {str(p): manifest_entry(p) for p in sorted(args.files)}
+    config = json.loads(args.config_json) if args.config_json else None
+    write_json(args.out, {"code": git_version(Path(args.repo)), "config": config, "artifacts": artifacts})
+
+
+def _cmd_comparisons(args: argparse.Namespace) -> None:
+    table = comparison_table(episode_rows(args.evals))
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+
+
+def _cmd_failures(args: argparse.Namespace) -> None:
+    episodes = episode_rows(args.evals)
+    for table, path in ((failure_table(episodes), args.csv), (failure_comparisons(episodes), args.comparisons_csv)):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(path, index=False)
+
+
+def _cmd_publish(args: argparse.Namespace) -> None:
+    from tsdpipe.reports.publish import publish
+
+    publish(args.results, args.figures, args.documents, args.figure_dir)
+
+
+def _cmd_success(args: argparse.Namespace) -> None:
+    table = success_rows(args.evals)
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tsdpipe.reports", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+    p = verbs.add_parser("success", help="success table from evaluation JSONs")
+    p.add_argument("evals", nargs="+")
+    p.add_argument("--csv", required=True)
+    p.set_defaults(run=_cmd_success)
+    p = verbs.add_parser("comparisons", help="paired dataset differences from evaluation JSONs")
+    p.add_argument("evals", nargs="+")
+    p.add_argument("--csv", required=True)
+    p.set_defaults(run=_cmd_comparisons)
+    p = verbs.add_parser("failures", help="failure classes and their paired differences from evaluation JSONs")
+    p.add_argument("evals", nargs="+")
+    p.add_argument("--csv", required=True, help="failures.csv: episodes per policy and class")
+    p.add_argument("--comparisons-csv", required=True, help="failure_comparisons.csv: paired differences")
+    p.set_defaults(run=_cmd_failures)
+    p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
+    p.add_argument("--frames", required=True)
+    p.add_argument("--success", required=True)
+    p.add_argument("--comparisons", default=None, help="comparisons.csv (adds a sentence per comparison)")
+    p.add_argument("--failures", default=None, help="failures.csv (adds a paragraph per task)")
+    p.add_argument("--failure-comparisons", default=None, help="failure_comparisons.csv (for that paragraph)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(run=_cmd_summary)
+    p = verbs.add_parser("figures", help="success vs frames, ablation and expansion bars")
+    p.add_argument("--frames", required=True)
+    p.add_argument("--success", required=True)
+    p.add_argument("--success-vs-frames", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--ablations", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--expansion", required=True, help="figure stem (writes .png and .pdf)")
+    p.add_argument("--comparisons", required=True, help="comparisons.csv for the forest plot")
+    p.add_argument("--forest", required=True, help="figure stem of the comparisons' forest plot")
+    p.add_argument("--failures", required=True, help="failures.csv for the failure bars")
+    p.add_argument("--failure-bars", required=True, help="figure stem of the failure classes per task")
+    p.set_defaults(run=_cmd_figures)
+    p = verbs.add_parser("manifest", help="sha256 of every artifact, config, code version")
+    p.add_argument("files", nargs="+")
+    p.add_argument("--config-json", default=None, help="the run's resolved configuration (JSON)")
+    p.add_argument("--repo", default=".", help="repository whose commit made the artifacts")
+    p.add_argument("--out", required=True)
+    p.set_defaults(run=_cmd_manifest)
+    p = verbs.add_parser("publish", help="fill the generated result blocks of README.md and docs/")
+    p.add_argument("documents", nargs="+", type=Path, help="Markdown files with generated blocks")
+    p.add_argument("--results", type=Path, default=Path("results"), help="the run's results folder")
+    p.add_argument("--figures", type=Path, default=Path("figures"), help="the run's figures folder")
+    p.add_argument("--figure-dir", type=Path, default=Path("docs/figures"),
+                   help="where the documents' figures are copied")
+    p.set_defaults(run=_cmd_publish)
+    from tsdcore.cli_util import dispatch
+
+    return dispatch(parser, argv)

@@ -1,0 +1,153 @@
+"""Result tables for README.md and docs/, written from a results folder, never typed.
+
+``python -m tsdpipe.reports publish --results results --figures figures README.md docs/results.md``
+replaces, in each file given, the text between a pair of markers
+
+    <!-- generated: NAME (python -m tsdpipe.reports publish) -->
+    ...
+    <!-- end generated: NAME -->
+
+with the block NAME made from the run's tables, and copies the figures the blocks show into
+``docs/figures/``. Blocks:
+
+``glance``
+    per task, the pooled success of every trained dataset with its interval, and one sentence
+    on the paper's question (condensed B2 against full B3 and random B1), plus the forest plot.
+``details``
+    everything ``summary.md`` says (frames, success, every comparison, how episodes failed),
+    with the failure-class figure.
+
+A file without any marker is an error (nothing is written), so a renamed heading cannot
+silently stop the tables from being updated. Each block names the commit and config that made
+the results (from ``manifest.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pandas as pd
+
+from tsdpipe.datasets.registry import DATASETS
+from tsdpipe.reports.tables import pooled_success, read_failure_table, summary_markdown
+
+BLOCKS = ("glance", "details")
+FIGURES = {"glance": "comparisons.png", "details": "failures.png"}
+MARKER = re.compile(r"(<!-- generated: (?P<name>\w+) \(python -m tsdpipe\.reports publish\) -->\n)"
+                    r"(?P<body>.*?)"
+                    r"(<!-- end generated: (?P=name) -->)", re.S)
+
+
+def _pp(x: float) -> str:
+    return f"{100 * x:+.1f}"
+
+
+def _position(row, better: str, worse: str, level: str) -> str:
+    """``below the full B3 (-17.3 pp [-28.2, -6.8])`` from a comparisons.csv row."""
+    interval = f"{_pp(row['diff'])} pp [{_pp(row.ci_low)}, {_pp(row.ci_high)}]"
+    if not row.resolved:
+        return f"{level} {interval}"
+    return f"{better if row['diff'] > 0 else worse} {interval}"
+
+
+def verdict(task: str, comparisons: pd.DataFrame) -> str:
+    """One sentence on the paper's claim (condensed B2 ≈ full B3 > random B1) for ``task``."""
+    rows = comparisons[comparisons["task"] == task].set_index(["dataset_a", "dataset_b"])
+    if ("B2", "B3") not in rows.index or ("B2", "B1") not in rows.index:
+        return f"**{task}**: B1, B2 and B3 were not all trained; no verdict."
+    full, rand = rows.loc[("B2", "B3")], rows.loc[("B2", "B1")]
+    as_good = not (full.resolved and full["diff"] < 0)
+    better = bool(rand.resolved and rand["diff"] > 0)
+    claim = {(True, True): "the paper's claim (condensed ≈ full > random) holds",
+             (True, False): "level with full, as the paper says, but not better than random",
+             (False, True): "better than random but below full, against the paper's claim",
+             (False, False): "the paper's claim (condensed ≈ full > random) is not reproduced"}[as_good, better]
+    return (f"**{task}**: the TSD-condensed B2 is "
+            f"{_position(full, 'above the full B3', 'below the full B3', 'level with the full B3')} and "
+            f"{_position(rand, 'above the random B1', 'below the random B1', 'level with the random B1')}: "
+            f"{claim}.")
+
+
+def glance_table(success: pd.DataFrame) -> list[str]:
+    """Markdown rows: task x dataset, pooled success % [95% interval] and seeds."""
+    pooled = pooled_success(success)
+    names = [n for n in DATASETS if n in set(pooled["dataset"])]
+    lines = ["| task | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for task, group in pooled.groupby("task", sort=True):
+        cells = group.set_index("dataset")
+        row = []
+        for name in names:
+            if name not in cells.index:
+                row.append("–")
+                continue
+            r = cells.loc[name]
+            seeds = f", {int(r.seeds)} seeds" if r.seeds > 1 else ""
+            row.append(f"{100 * r.success_rate:.1f}% [{100 * r.ci_low:.0f}, {100 * r.ci_high:.0f}]{seeds}")
+        lines.append(f"| {task} | " + " | ".join(row) + " |")
+    return lines
+
+
+def provenance(manifest: dict | None, success: pd.DataFrame) -> str:
+    seeds = ", ".join(str(s) for s in sorted(success["eval_seed"].unique()))
+    episodes = ", ".join(str(e) for e in sorted(success["episodes"].unique()))
+    where = "results of an unrecorded commit"
+    if manifest is not None and manifest.get("code", {}).get("commit"):
+        code = manifest["code"]
+        where = f"results of commit {code['commit'][:7]}" + (" (with local changes)" if code.get("dirty") else "")
+    return (f"*Generated from {where}; evaluation seed {seeds}, {episodes} episodes per policy; success pooled "
+            "over training seeds with its 95% Wilson interval.*")
+
+
+def blocks(results: Path, figure_link: str) -> dict[str, str]:
+    """The Markdown of every block, from ``results/tables`` and ``results/manifest.json``."""
+    tables = results / "tables"
+    frames, success = pd.read_csv(tables / "frames.csv"), pd.read_csv(tables / "success.csv")
+    comparisons = pd.read_csv(tables / "comparisons.csv")
+    failures = read_failure_table(tables / "failures.csv")
+    failure_comparisons = pd.read_csv(tables / "failure_comparisons.csv")
+    manifest_path = results / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else None
+    note = provenance(manifest, success)
+    glance = [note, "", *glance_table(success), ""]
+    glance += [f"- {verdict(task, comparisons)}" for task in sorted(success["task"].unique())]
+    glance += ["", f"![paired differences of success]({figure_link}/{FIGURES['glance']})"]
+    summary = summary_markdown(frames, success, comparisons, failures, failure_comparisons)
+    summary = re.sub(r"^# Summary\n\n", "", summary).replace("\n## ", "\n#### ")
+    details = [note, "", summary.strip(), "", f"![how episodes failed]({figure_link}/{FIGURES['details']})"]
+    return {"glance": "\n".join(glance) + "\n", "details": "\n".join(details) + "\n"}
+
+
+def fill(text: str, made: dict[str, str], where: str) -> str:
+    """``text`` with every marked block replaced; ValueError naming ``where`` if none is marked
+    or a marker names an unknown block."""
+    found = [m["name"] for m in MARKER.finditer(text)]
+    if not found:
+        raise ValueError(f"{where}: no '<!-- generated: NAME (python -m tsdpipe.reports publish) -->' "
+                         f"block (NAME one of {', '.join(BLOCKS)})")
+    unknown = sorted(set(found) - set(made))
+    if unknown:
+        raise ValueError(f"{where}: unknown generated block(s) {unknown}; known: {', '.join(BLOCKS)}")
+    return MARKER.sub(lambda m: m.group(1) + made[m["name"]] + m.group(4), text)
+
+
+def publish(results: Path, figures: Path, documents: list[Path], figure_dir: Path) -> None:
+    """Fill the marked blocks of ``documents`` and copy the figures they show into ``figure_dir``.
+
+    Every document is checked before any is written, so a bad one leaves all of them as they were.
+    """
+    filled = {}
+    for document in documents:
+        link = Path(os.path.relpath(figure_dir, document.parent)).as_posix()
+        filled[document] = fill(document.read_text(), blocks(results, link), str(document))
+    missing = [figures / name for name in FIGURES.values() if not (figures / name).is_file()]
+    if missing:
+        raise ValueError(f"figure(s) missing: {', '.join(map(str, missing))} (run the result_figures rule)")
+    figure_dir.mkdir(parents=True, exist_ok=True)
+    for name in FIGURES.values():
+        shutil.copyfile(figures / name, figure_dir / name)
+    for document, text in filled.items():
+        document.write_text(text)

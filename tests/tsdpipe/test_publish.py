@@ -1,0 +1,104 @@
+"""README.md's and docs/' result blocks are written from a results folder by `reports publish`."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tsdcore.cli_util import run_cli
+from tsdpipe.reports import cli as reports_cli
+
+EPISODES = 40
+GLANCE = ("<!-- generated: glance (python -m tsdpipe.reports publish) -->\nold table\n"
+          "<!-- end generated: glance -->\n")
+DETAILS = ("<!-- generated: details (python -m tsdpipe.reports publish) -->\n\n"
+           "<!-- end generated: details -->\n")
+
+
+def _write_eval(path, dataset: str, seed: int, successes: int) -> str:
+    """A Can evaluation: the first ``successes`` episodes placed, the rest lost after lifting."""
+    per_episode = [{"episode": i, "success": i < successes, "steps": 10,
+                    "phase": "placed" if i < successes else "lifted", "failure": None if i < successes else "lost"}
+                   for i in range(EPISODES)]
+    path.write_text(json.dumps({"task": "can", "train_seed": seed, "eval_seed": 0, "episodes": EPISODES,
+                                "successes": successes, "success_rate": successes / EPISODES,
+                                "per_episode": per_episode, "tags": {"dataset": dataset}}))
+    return str(path)
+
+
+@pytest.fixture
+def run(tmp_path):
+    """A results and a figures folder as the pipeline's report rules write them: B3 succeeds in
+    36-38 of 40 episodes per seed, B2 and B1 in 18-21."""
+    evals = tmp_path / "evals"
+    evals.mkdir()
+    paths = [_write_eval(evals / f"{name}_{seed}.json", name, seed, k)
+             for name, counts in {"B1": (20, 18, 21), "B2": (19, 21, 20), "B3": (36, 38, 37)}.items()
+             for seed, k in enumerate(counts)]
+    tables, figures = tmp_path / "results" / "tables", tmp_path / "figures"
+    tables.mkdir(parents=True)
+    figures.mkdir()
+    (tables / "frames.csv").write_text("task,dataset,frames\ncan,B1,750\ncan,B2,750\ncan,B3,1000\n")
+    (tmp_path / "results" / "manifest.json").write_text(json.dumps({"code": {"commit": "abcdef0123", "dirty": False}}))
+    for argv in (["success", *paths, "--csv", str(tables / "success.csv")],
+                 ["comparisons", *paths, "--csv", str(tables / "comparisons.csv")],
+                 ["failures", *paths, "--csv", str(tables / "failures.csv"),
+                  "--comparisons-csv", str(tables / "failure_comparisons.csv")],
+                 ["figures", "--frames", str(tables / "frames.csv"), "--success", str(tables / "success.csv"),
+                  "--comparisons", str(tables / "comparisons.csv"), "--failures", str(tables / "failures.csv"),
+                  *[arg for stem in ("success_vs_frames", "ablations", "expansion", "forest", "failure_bars")
+                    for arg in (f"--{stem.replace('_', '-')}", str(figures / {"forest": "comparisons",
+                                                                              "failure_bars": "failures"}.get(stem, stem)))]]):
+        assert reports_cli.main(argv) == 0
+    return tmp_path
+
+
+def _publish(run, *documents) -> int:
+    return run_cli(reports_cli.main, ["publish", *map(str, documents), "--results", str(run / "results"),
+                                      "--figures", str(run / "figures"), "--figure-dir", str(run / "docs" / "figures")])
+
+
+def test_the_blocks_are_filled_from_the_tables_with_the_verdict_and_figures(run):
+    readme, results_page = run / "README.md", run / "docs" / "results.md"
+    readme.write_text("# title\n\n" + GLANCE + "\nafter\n")
+    results_page.parent.mkdir()
+    results_page.write_text("# Results\n\n" + DETAILS)
+    assert _publish(run, readme, results_page) == 0
+
+    text = readme.read_text()
+    assert "old table" not in text and text.startswith("# title\n\n") and text.endswith("\nafter\n")
+    assert "| task | B1 | B2 | B3 |" in text
+    assert "| can | 49.2% [" in text and ", 3 seeds | 92.5% [" in text  # 59/120 and 111/120
+    assert "results of commit abcdef0" in text and "evaluation seed 0, 40 episodes per policy" in text
+    assert "**can**: the TSD-condensed B2 is below the full B3 -42.5 pp [" in text
+    assert "and level with the random B1 +0.8 pp [" in text and "is not reproduced." in text
+    assert "![paired differences of success](docs/figures/comparisons.png)" in text
+
+    details = results_page.read_text()
+    assert "#### can" in details and "| frames | 750 | 750 | 1000 |" in details
+    assert "B2 − B3: -42.5 pp" in details and "Failures (furthest phase reached" in details
+    assert "![how episodes failed](figures/failures.png)" in details
+    assert (run / "docs" / "figures" / "comparisons.png").read_bytes() == (run / "figures" / "comparisons.png").read_bytes()
+
+    # a second publish from the same results changes nothing
+    before = readme.read_text(), results_page.read_text()
+    assert _publish(run, readme, results_page) == 0
+    assert (readme.read_text(), results_page.read_text()) == before
+
+
+def test_a_document_without_a_block_stops_before_anything_is_written(run, capsys):
+    good, plain = run / "good.md", run / "plain.md"
+    good.write_text(GLANCE)
+    plain.write_text("# no markers here\n")
+    assert _publish(run, good, plain) != 0
+    err = capsys.readouterr().err
+    assert "plain.md: no '<!-- generated: NAME" in err and "glance, details" in err
+    assert good.read_text() == GLANCE and not (run / "docs").exists()
+
+
+def test_an_unknown_block_name_is_named(run, capsys):
+    doc = run / "doc.md"
+    doc.write_text(GLANCE.replace("glance", "glimpse"))
+    assert _publish(run, doc) != 0
+    assert "unknown generated block(s) ['glimpse']" in capsys.readouterr().err

@@ -1,5 +1,5 @@
 # The paper's sizes: Robomimic PH low-dim demonstrations (200 per task) downloaded from the
-# official hosts. Needs network access (see README, "Downloaded data").
+# official hosts. Needs network access (docs/experts.md, "Sources and format").
 tasks: [lift, can, square, tool_hang, transport]
 results_dir: results/paper
 figures_dir: figures/paper

@@ -2,7 +2,7 @@
 
 ``PolicyConfig()`` is the CPU default: the recipe that ``benchmarks/recipe_study.py`` found best per
 CPU-minute (a 32/64/128 UNet predicting the clean action sequence, batch 64, lr 1e-3 with a short
-warm-up; README, "Recipe study"); ``PolicyConfig.paper()`` is the
+warm-up; docs/studies.md, "Recipe study"); ``PolicyConfig.paper()`` is the
 configuration of Chi et al. (2023) for low-dimensional observations. ``from_dict`` / ``to_dict``
 make any field overridable from YAML or ``--set key=value``; an unknown field is an error that
 names it.

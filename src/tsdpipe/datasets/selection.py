@@ -8,7 +8,7 @@ demo's first frame (``salient_and_start``) or first and last frames (``salient_a
 Growing outward drops the same phases from every demo at once: the starts and ends far from a
 salient phase (on 100 scripted Lift demos ``salient`` kept the first frame of 27 demos in B2 and
 of none in B2_no_agile), and with anchors at the ends the middle of every transit. Random chunks
-leave every phase covered by most demos (measured success per rule: README, "Condensed
+leave every phase covered by most demos (measured success per rule: docs/studies.md, "Condensed
 datasets"). ``starts_kept`` in the frame table counts the source demos whose
 first frame is kept. With the budget at the salient count (``budget_fraction: null``) nothing
 transitional is kept.

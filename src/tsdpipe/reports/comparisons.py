@@ -112,7 +112,7 @@ def projected_half_width(a: np.ndarray, b: np.ndarray, n_seeds: int, n_episodes:
     Mean half-width as a fraction (multiply by 100 for percentage points). A plug-in projection:
     it assumes new seeds and initial states vary as the measured ones do, so it is only as good
     as the measured spread (few measured seeds measure it poorly). tests/tsdpipe/test_comparisons.py
-    checks it against simulated experiments; the README against measured intervals.
+    checks it against simulated experiments; docs/results.md against measured intervals.
     """
     a, b = _paired_outcomes(a, b)
     if n_seeds < 1 or n_episodes < 1:

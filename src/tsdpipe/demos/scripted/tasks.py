@@ -1,5 +1,5 @@
-"""Task experts: phase lists for Lift, Can (PickPlaceCan), Square (NutAssemblySquare) and
-Transport (TwoArmTransport, two arms).
+"""Task experts: phase lists for Lift, Can (PickPlaceCan), Square (NutAssemblySquare), Transport
+(TwoArmTransport, two arms) and Tool Hang (ToolHang), one class each, named in :data:`EXPERTS`.
 
 Every expert draws a per-demo "style" (tempo, transit peak speeds, via-point arcs, pauses,
 noise) from its own generator, so transit motion varies widely across demos while the final
@@ -117,7 +117,7 @@ class CanExpert(Expert):
         # Set down near the quadrant's corner nearest to the robot (the far corner is out of reach,
         # the centre at its edge), clear of the bin's dividers: ``low`` is where they cross, and a
         # can lowered onto one (10 cm high, 2 cm thick) is wrenched out of the hand and rolls into
-        # the next compartment, the commonest failure of Can policies (README, "Why episodes fail").
+        # the next compartment, the commonest failure of Can policies (docs/studies.md, "Can's plateau").
         low = env.target_bin_placements[env.object_id][:2] - env.bin_size[:2] / 4.0
         goal_xy = low + np.array([rng.uniform(0.055, 0.085), rng.uniform(0.06, 0.095)])
         hover = rng.uniform(0.07, 0.12)

@@ -1,19 +1,43 @@
-"""Dataset names and settings derived from the config schema (tsdpipe/datasets/registry.py)."""
+"""Dataset names from the config schema, and the build settings' dataclasses checked against it
+(tsdpipe/datasets/registry.py)."""
 
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import pytest
 
 from tsdpipe.datasets import registry
 
 
-def test_dataset_settings_are_the_schema_section():
+JSON_TYPES = {int: "integer", float: "number", str: "string", bool: "boolean", type(None): "null"}
+
+
+def _json_types(annotation) -> set[str]:
+    members = typing.get_args(annotation) or (annotation,)
+    return {JSON_TYPES[member] for member in members}
+
+
+@pytest.mark.parametrize("cls, section", [
+    (registry.BuildParams, lambda s: {k: v for k, v in s.items() if k not in ("names", "expansion")}),
+    (registry.ExpansionParams, lambda s: s["expansion"]["properties"]),
+])
+def test_the_schema_documents_exactly_the_settings_fields(cls, section):
+    props = section(registry.datasets_schema()["properties"])
+    hints = typing.get_type_hints(cls)
+    fields = dataclasses.fields(cls)
+    assert [f.name for f in fields] == list(props)
+    assert {f.name: f.default for f in fields} == {name: prop["default"] for name, prop in props.items()}
+    schema_types = {name: {prop["type"]} if isinstance(prop["type"], str) else set(prop["type"])
+                    for name, prop in props.items()}
+    assert {f.name: _json_types(hints[f.name]) for f in fields} == schema_types
+    for f in fields:
+        assert f"{f.name} :" in cls.__doc__  # every field is documented
+
+
+def test_dataset_names_and_rules_are_the_schema_s():
     section = registry.datasets_schema()["properties"]
-    fields = {f.name: f for f in dataclasses.fields(registry.BuildParams)}
-    assert set(fields) == set(section) - {"names", "expansion"}
-    assert {name: f.default for name, f in fields.items()} == {name: section[name]["default"] for name in fields}
     assert registry.TRANSITIONAL_RULES == tuple(section["transitional"]["enum"])
     assert list(registry.DATASETS) == section["names"]["items"]["enum"]
 

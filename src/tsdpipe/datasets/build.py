@@ -155,8 +155,8 @@ def add_settings_argument(parser, *classes) -> None:
     """The ``--set key=value`` option for the fields of ``classes`` (default :data:`BuildParams`)."""
     names = [f.name for cls in (classes or (BuildParams,)) for f in fields(cls)]
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help=f"a setting ({', '.join(names)}); defaults and meanings: "
-                             "src/tsdpipe/config.schema.yaml, section datasets")
+                        help=f"a setting ({', '.join(names)}); defaults and meanings: BuildParams and "
+                             "ExpansionParams in src/tsdpipe/datasets/registry.py")
 
 
 def _cmd_build(args) -> None:

@@ -1,9 +1,11 @@
-"""The paper's datasets and the settings that build them, derived from the config schema.
+"""The paper's datasets and the settings that build them.
 
-``tsdpipe/config.schema.yaml`` is the one place where dataset names and the ``datasets`` settings
-(names, defaults, types, bounds, descriptions) are written; this module reads it, so the workflow,
-the CLIs and the code agree by construction. It imports only the standard library and ``yaml``:
-the workflow imports it on every ``snakemake`` call.
+Dataset names come from the config schema (``tsdpipe/config.schema.yaml``, the names it allows).
+The build settings are dataclasses, like every settings class of the project (``TSDConfig``,
+``PolicyConfig``): :class:`BuildParams` and :class:`ExpansionParams` hold their names, types and
+defaults; the schema documents them and holds their bounds, and ``tests/tsdpipe/test_registry.py``
+checks that the two agree. This module imports only the standard library and ``yaml``: the
+workflow imports it on every ``snakemake`` call.
 
 Dataset names follow one grammar: a subset letter, a kind digit and an optional variant.
 
@@ -118,47 +120,79 @@ def sort_by_dataset(table, columns: list[str]):
     return table.sort_values(columns, key=lambda c: c.map(order) if c.name == "dataset" else c)
 
 
-_JSON_TYPES = {"integer": int, "number": float, "string": str, "boolean": bool}
+@dataclass(frozen=True)
+class BuildParams:
+    """What every dataset of a task is built with: the ``datasets`` section of the config, less
+    its dataset list and expansion block.
 
+    These fields are the settings' names, types and defaults; the schema's ``datasets`` section
+    documents them with the same names and defaults (a test keeps the two equal) and holds their
+    bounds and choices, which :func:`settings_from_mapping` checks.
 
-def _annotation(prop: dict) -> Any:
-    kinds = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
-    scalar = [_JSON_TYPES[k] for k in kinds if k != "null"]
-    if len(scalar) != 1:
-        raise TypeError(f"settings_class: unsupported schema type {prop['type']!r}")
-    return scalar[0] | None if "null" in kinds else scalar[0]
-
-
-def settings_class(class_name: str, section: dict, exclude: tuple[str, ...] = ()) -> type:
-    """A frozen dataclass with one field per scalar property of a schema section.
-
-    Field names, types and defaults are the schema's; the docstring lists its descriptions.
+    Attributes
+    ----------
+    a_fraction : float
+        Share of the demos in the base subset A, in (0, 1].
+    budget_fraction : float or None
+        Frame budget of TSD-condensed datasets as a share of the full frame count; None keeps the
+        salient frames only.
+    margin : int
+        Frames added on each side of every salient interval.
+    chunk_frames : int
+        Length of the random baseline's contiguous chunks (frames).
+    min_segment_frames : int
+        Kept segments shorter than this are dropped and counted (frames).
+    valid_fraction : float
+        Share of source demos whose segments form ``mask/valid``.
+    seed : int
+        Seed of the subset draw, tie-breaking and random chunks (and of the expansion's held-out
+        order and re-recording noise).
+    transitional : str
+        How a condensed dataset's transitional frames are chosen, one of
+        :data:`TRANSITIONAL_RULES` (:func:`tsdpipe.datasets.selection.condense`).
     """
-    props = {key: prop for key, prop in section["properties"].items() if key not in exclude}
-    cls = dataclasses.make_dataclass(
-        class_name,
-        [(key, _annotation(prop), dataclasses.field(default=prop["default"])) for key, prop in props.items()],
-        frozen=True,
-    )
-    cls.__module__ = __name__
-    cls.__doc__ = (f"Settings from the config schema ({SCHEMA_PATH.name}), one field per key.\n\n"
-                   "Attributes\n----------\n"
-                   + "".join(f"{key} : {' '.join(prop['description'].split())}\n" for key, prop in props.items()))
-    cls.schema = {**section, "properties": props, "additionalProperties": False}
-    return cls
+
+    a_fraction: float = 0.5
+    budget_fraction: float | None = 0.75
+    margin: int = 2
+    chunk_frames: int = 16
+    min_segment_frames: int = 4
+    valid_fraction: float = 0.1
+    seed: int = 0
+    transitional: str = "random_chunks"
 
 
-# The ``datasets`` section without its dataset list and expansion block: what every dataset of a
-# task is built with.
-BuildParams = settings_class("BuildParams", datasets_schema(), exclude=("names", "expansion"))
-# The ``datasets.expansion`` block: the budget of the expansion datasets.
-ExpansionParams = settings_class("ExpansionParams", datasets_schema()["properties"]["expansion"])
+@dataclass(frozen=True)
+class ExpansionParams:
+    """The budget of the expansion datasets (the config's ``datasets.expansion`` block).
+
+    Attributes
+    ----------
+    held_out_share : float
+        Share of the held-out demos (those not in A, in a seeded order) whose salient intervals
+        are re-recorded, in (0, 1].
+    max_new_frames : int or None
+        Cap on the frames added to A3 (intervals that would exceed it are skipped); None: no cap.
+    """
+
+    held_out_share: float = 1.0
+    max_new_frames: int | None = None
+
+
+def settings_schema(cls: type) -> dict:
+    """The schema section that checks a settings class's values: its fields' properties only."""
+    section = datasets_schema() if cls is BuildParams else datasets_schema()["properties"]["expansion"]
+    names = [f.name for f in dataclasses.fields(cls)]
+    return {**section, "properties": {name: section["properties"][name] for name in names},
+            "additionalProperties": False}
+
+
 # How the transitional frames of condensed datasets are chosen (``tsdpipe.datasets.selection.condense``).
-TRANSITIONAL_RULES = tuple(BuildParams.schema["properties"]["transitional"]["enum"])
+TRANSITIONAL_RULES = tuple(datasets_schema()["properties"]["transitional"]["enum"])
 
 
 def settings_from_mapping(cls: type, values: Mapping[str, Any] | None, *, what: str):
-    """An instance of a :func:`settings_class` class from ``values`` (strings or typed).
+    """An instance of :class:`BuildParams` or :class:`ExpansionParams` from ``values`` (strings or typed).
 
     Values are converted to the field types (:func:`tsdcore.settings.from_mapping`), then checked
     against the schema's bounds and choices; ValueError naming the key otherwise.
@@ -167,7 +201,7 @@ def settings_from_mapping(cls: type, values: Mapping[str, Any] | None, *, what: 
     from tsdcore.settings import schema_errors
 
     params = from_mapping(cls, values, what=what)
-    problems = schema_errors(dataclasses.asdict(params), cls.schema)
+    problems = schema_errors(dataclasses.asdict(params), settings_schema(cls))
     if problems:
         raise ValueError(f"{what}: " + "; ".join(problems))
     return params

@@ -51,9 +51,11 @@ lint: venv
 report: smoke
 	snakemake --configfile configs/smoke.yaml --report results/smoke/report.html
 
-# Re-resolve the full dependency set after changing pyproject.toml (then commit the lock).
+# Re-resolve the full dependency set after changing pyproject.toml, and the conda environment
+# from it (then commit both).
 lock: venv
 	$(VENV)/bin/python -m pip freeze --exclude-editable | grep -v '^robomimic==' | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' > requirements.lock
+	$(VENV)/bin/python -m tsdpipe.workflow.condaenv --write
 
 clean-results:
 	rm -rf results/* figures/*

@@ -1,5 +1,6 @@
-# Conda environment of every pipeline rule (--software-deployment-method conda).
-# Same pins as pyproject.toml / requirements.lock; the project itself is installed from the repo.
+# Conda environment of every pipeline rule (--software-deployment-method conda). Generated from
+# requirements.lock by `python -m tsdpipe.workflow.condaenv --write` (do not edit): the lock's pins
+# of what pyproject.toml's runtime dependencies need; the project itself is installed from the repo.
 name: tsd-repro
 channels: [conda-forge, nodefaults]
 dependencies:

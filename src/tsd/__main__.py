@@ -118,6 +118,7 @@ FIGURES = ("trajectories", "entropy", "centripetal")
 
 def _cmd_plot(args: argparse.Namespace) -> None:
     from tsd import plots
+    from tsd.precise import rejected_dips
     from tsdcore.figure_file import save
     from tsdcore.saliency_file import read_arm, read_masks
     from tsdcore import robomimic_io
@@ -126,13 +127,18 @@ def _cmd_plot(args: argparse.Namespace) -> None:
     hz = float(attrs["hz"])
     title = args.title or Path(args.demos).parent.name
     arms = {arm: read_arm(args.saliency, arm) for arm in json.loads(attrs["arms"])}
+    config = json.loads(attrs["config"])
     paths, entropy, centripetal = {}, {}, []
     for arm, data in arms.items():
         positions = robomimic_io.read_obs_key(args.demos, f"{arm}_eef_pos")
         demos = data["demos"]
         paths[arm] = (positions, [demos[n]["precise"].astype(bool) for n in names],
                       [demos[n]["agile"].astype(bool) for n in names])
-        entropy[arm] = (data["curves"], float(data["attrs"]["valley_threshold"]))
+        curves, threshold = data["curves"], float(data["attrs"]["valley_threshold"])
+        rejected = rejected_dips(curves["entropy_weighted"], threshold, curves["valley_bounds"],
+                                 curves["boundary"].astype(bool), curves["median_speed"],
+                                 config["precise_max_speed_mps"], config["valley_min_frames"])
+        entropy[arm] = (curves, threshold, rejected)
         # the reference demo and the demos with the most agile frames show the peaks best
         ranked = sorted(names, key=lambda n: -int(demos[n]["agile"].sum()))
         shown = list(dict.fromkeys([str(data["attrs"]["reference_demo"]), *ranked]))[: max(2, 4 // len(arms))]

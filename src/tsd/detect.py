@@ -33,6 +33,12 @@ class Saliency:
         ``exp(-(median speed / rest_speed)^2)`` (1 = demos at rest).
     velocity_variance : ndarray, shape (T_ref,)
         Cross-demo velocity variance (m^2/s^2).
+    median_speed : ndarray, shape (T_ref,)
+        Median over demos of the aligned speed (m/s); frames above
+        ``precise_max_speed_mps`` cannot hold a valley's minimum.
+    boundary : ndarray of bool, shape (T_ref,)
+        The leading and trailing rest of the reference timeline (the start and
+        end zones that half the demos share): penalised, never a valley.
     valley_indices : ndarray of int, shape (K,)
         Reference frame of each valley's minimum.
     valley_bounds : ndarray of int, shape (K, 2)
@@ -78,6 +84,8 @@ class Saliency:
     entropy_weighted: np.ndarray
     rest_weight: np.ndarray
     velocity_variance: np.ndarray
+    median_speed: np.ndarray
+    boundary: np.ndarray
     valley_indices: np.ndarray
     valley_bounds: np.ndarray
     valley_threshold: float
@@ -229,8 +237,9 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
 
     if n == 1:
         nan = np.full(n_ref, np.nan)
-        raw = weighted = var = nan
+        raw = weighted = var = median_speed = nan
         rest = np.full(n_ref, np.nan)
+        boundary = np.zeros(n_ref, bool)
     else:
         velocities = [a["velocity"] for a in agile]
         zones = demo_end_zones([a["speed"] for a in agile], config)
@@ -258,6 +267,7 @@ def detect(positions, hz: float = 20.0, orientations=None, config: TSDConfig | N
         agile=[a["mask"] for a in agile],
         reference_index=ref, warping_paths=paths, dtw_costs=costs,
         entropy_raw=raw, entropy_weighted=weighted, rest_weight=rest, velocity_variance=var,
+        median_speed=median_speed, boundary=boundary,
         valley_indices=minima, valley_bounds=bounds, valley_threshold=threshold,
         precise_segments=segs, agile_segments=[a["segments"] for a in agile],
         keypoints=[a["keypoints"] for a in agile], tortuosity=[a["tortuosity"] for a in agile],

@@ -70,15 +70,25 @@ def plot_trajectories(arms: dict[str, tuple], *, title: str, max_demos: int = 30
     return fig
 
 
-def plot_entropy(arms: dict[str, tuple[dict, float]], hz: float, *, title: str):
+# Marker colours of the dips under the threshold that are not precise, by reason
+# (:data:`tsd.precise.REJECTED_REASONS`).
+REJECTED_COLOURS = {"start/end zone": "#5c940d", "too fast (speed anchor)": "#d9480f",
+                    "too little prominence": "#868e96"}
+
+
+def plot_entropy(arms: dict[str, tuple[dict, float, list]], hz: float, *, title: str):
     """Raw and weighted kNN entropy (nats) vs reference time (s), valleys shaded, per arm.
 
-    ``arms`` maps an arm name to ``(curves, valley_threshold)``.
+    ``arms`` maps an arm name to ``(curves, valley_threshold, rejected)``: ``rejected`` lists the
+    dips under the threshold that are not precise as ``(frame, reason)``
+    (:func:`tsd.precise.rejected_dips`); each is marked with its reason, and the leading and
+    trailing rest (``curves["boundary"]``, never searched) is shaded, so the detector's choices
+    can be checked by eye.
     """
     ratios = [3, 1] * len(arms)
     fig, axes = plt.subplots(2 * len(arms), 1, figsize=(9, 5.5 * len(arms)), sharex=True,
                              gridspec_kw={"height_ratios": ratios}, squeeze=False)
-    for row, (arm, (curves, threshold)) in enumerate(arms.items()):
+    for row, (arm, (curves, threshold, rejected)) in enumerate(arms.items()):
         ax, ax_rest = axes[2 * row, 0], axes[2 * row + 1, 0]
         raw, weighted = curves["entropy_raw"], curves["entropy_weighted"]
         t = np.arange(len(weighted)) / hz
@@ -89,13 +99,23 @@ def plot_entropy(arms: dict[str, tuple[dict, float]], hz: float, *, title: str):
         for k, (start, stop) in enumerate(np.asarray(curves["valley_bounds"]).reshape(-1, 2)):
             ax.axvspan(start / hz, stop / hz, color=COLOURS["precise"], alpha=0.18,
                        label="precise valley" if k == 0 else None)
+        boundary = np.asarray(curves.get("boundary", np.zeros(len(weighted))), bool)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], boundary.astype(np.int8), [0]])))
+        for k, (start, stop) in enumerate(edges.reshape(-1, 2)):
+            ax.axvspan(start / hz, stop / hz, color=REJECTED_COLOURS["start/end zone"], alpha=0.10,
+                       label="start/end rest (not searched)" if k == 0 else None)
         minima = np.asarray(curves["valley_indices"], dtype=int)
         if len(minima):
             ax.plot(minima / hz, weighted[minima], "v", color=COLOURS["precise"], ms=8)
+        for reason in REJECTED_COLOURS:
+            frames = np.array([f for f, r in rejected if r == reason], int)
+            if len(frames):
+                ax.plot(frames / hz, weighted[frames], "X", color=REJECTED_COLOURS[reason], ms=8,
+                        markeredgecolor="white", label=f"not precise: {reason}")
         ax.set_ylabel("entropy (nats)")
         arm_note = f" ({arm})" if len(arms) > 1 else ""
         ax.set_title(f"{title}{arm_note}: spatial entropy across demos on the reference timeline")
-        ax.legend(loc="best", frameon=False, ncol=2)
+        ax.legend(loc="best", frameon=False, ncol=2, fontsize=8)
         ax.grid(alpha=0.3)
         ax_rest.plot(t, curves["rest_weight"], color="#2b8a3e", lw=1.2)
         ax_rest.set_ylabel("rest weight")

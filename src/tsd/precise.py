@@ -460,6 +460,52 @@ def trim_fast_flanks(bounds: np.ndarray, minima: np.ndarray, median_speed: np.nd
     return np.array(out_b, int).reshape(-1, 2), np.array(out_m, int), fast
 
 
+REJECTED_REASONS = ("start/end zone", "too fast (speed anchor)", "too little prominence")
+
+
+def rejected_dips(curve: np.ndarray, threshold: float, valley_bounds: np.ndarray, boundary: np.ndarray,
+                  median_speed: np.ndarray, max_speed_mps: float, min_frames: int) -> list[tuple[int, str]]:
+    """Dips of the weighted entropy under the valley threshold that are not precise, and why.
+
+    A dip is a run of reference frames whose ``curve`` (nats) lies below ``threshold`` outside
+    every kept valley (``valley_bounds``, [start, stop) frames); it is reported at its lowest
+    frame with the first reason that applies, in the order of :data:`REJECTED_REASONS`:
+
+    * ``start/end zone``: its lowest frame lies in the leading or trailing rest (``boundary``),
+      which is never searched;
+    * ``too fast (speed anchor)``: the median aligned speed (m/s) exceeds ``max_speed_mps`` at
+      its lowest frame, or fewer than ``min_frames`` of its frames are that slow (precise motion
+      is slow in absolute terms; a fast flank cut from a kept valley is one of these);
+    * ``too little prominence``: slow and searched, but it does not climb far enough on both
+      sides before lower ground (or is shorter than ``min_frames``).
+
+    For display and checks by eye (:func:`tsd.plots.plot_entropy`); the detector's decision is
+    made by :func:`detect_valleys`, :func:`trim_fast_flanks` and :func:`slow_enough`.
+
+    Returns
+    -------
+    list of (frame, reason) : one per dip, in time order.
+    """
+    curve = np.asarray(curve, float)
+    if not np.isfinite(threshold):
+        return []
+    below = np.isfinite(curve) & (curve < threshold)
+    for a, b in np.asarray(valley_bounds, int).reshape(-1, 2):
+        below[a:b] = False
+    slow = np.asarray(median_speed, float) <= max_speed_mps
+    found = []
+    for a, b in _runs(below):
+        low = a + int(np.argmin(curve[a:b]))
+        if boundary[low]:
+            reason = REJECTED_REASONS[0]
+        elif not slow[low] or int(slow[a:b].sum()) < min_frames:
+            reason = REJECTED_REASONS[1]
+        else:
+            reason = REJECTED_REASONS[2]
+        found.append((low, reason))
+    return found
+
+
 def precise_segments(positions, paths, valley_bounds, config, zones=None):
     """Per-demo precise segments (list of (K_i, 2) [start, stop) arrays) from reference valleys.
 

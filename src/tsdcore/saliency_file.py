@@ -31,8 +31,8 @@ import numpy as np
 from tsdcore import integrity
 
 FORMAT = "tsd-saliency/1"
-REFERENCE_CURVES = ("entropy_raw", "entropy_weighted", "rest_weight", "velocity_variance",
-                    "valley_indices", "valley_bounds")
+REFERENCE_CURVES = ("entropy_raw", "entropy_weighted", "rest_weight", "velocity_variance", "median_speed",
+                    "boundary", "valley_indices", "valley_bounds")
 PER_DEMO = ("precise", "agile", "warping_path", "precise_segments", "agile_segments", "keypoints",
             "tortuosity", "geometric_keypoints", "speed", "curvature", "centripetal",
             "centripetal_peaks", "peak_intervals")
@@ -60,7 +60,8 @@ def write_saliency(path: str | Path, demo_names: Sequence[str], per_arm: dict, *
                            valley_threshold=float(sal.valley_threshold),
                            degenerate=sal.degenerate or "")
             for curve in REFERENCE_CURVES:
-                g[f"curves/{curve}"] = np.asarray(getattr(sal, curve))
+                value = np.asarray(getattr(sal, curve))
+                g[f"curves/{curve}"] = value.astype(np.uint8) if value.dtype == bool else value
             for i, name in enumerate(demo_names):
                 d = g.create_group(f"demos/{name}")
                 for key in PER_DEMO:

@@ -5,6 +5,7 @@ import pytest
 
 import tsd
 from tsd.entropy import gaussian_entropy, knn_entropy, windowed_entropy_curve
+from tsd import precise
 from tsd.precise import boundary_rest_mask, detect_valleys, trim_fast_flanks
 from tsd.synthetic import PRECISE, make_demos, score_masks
 
@@ -108,3 +109,24 @@ def test_control_pause_at_unconverged_via_point_is_not_precise():
     # the regression this guards: pooled window frames turn the pause's stillness into a valley
     pooled = tsd.detect(demos.positions, hz=demos.hz, config=tsd.TSDConfig(entropy_one_point_per_demo=False))
     assert sum(m.sum() for m in pooled.precise) > 0.05 * sum(map(len, demos.positions))
+
+
+def test_rejected_dips_name_why_each_dip_under_the_threshold_is_not_precise():
+    # five dips under the threshold (0): a kept valley (frames 40-50), one in the leading rest,
+    # one at speed, one slow but too short of slow frames, one slow and searched
+    curve = np.ones(100)
+    for a, b in ((2, 6), (20, 25), (40, 50), (60, 64), (80, 86)):
+        curve[a:b] = -1.0
+        curve[a + (b - a) // 2] = -2.0
+    boundary = np.zeros(100, bool)
+    boundary[:8] = True
+    speed = np.full(100, 0.01)
+    speed[20:25] = 0.3          # fast at its minimum
+    speed[60:64] = 0.3
+    speed[62] = 0.01            # slow at its minimum, but one slow frame of four
+    found = precise.rejected_dips(curve, 0.0, np.array([[40, 50]]), boundary, speed, max_speed_mps=0.05,
+                                  min_frames=2)
+    assert found == [(4, "start/end zone"), (22, "too fast (speed anchor)"), (62, "too fast (speed anchor)"),
+                     (83, "too little prominence")]
+    assert set(r for _, r in found) <= set(precise.REJECTED_REASONS)
+    assert precise.rejected_dips(curve, float("nan"), np.zeros((0, 2)), boundary, speed, 0.05, 2) == []

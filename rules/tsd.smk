@@ -64,7 +64,12 @@ rule tsd_convergence:
         demos=rules.demos.output.demos,
     output:
         curves=result("{task}", "convergence.json"),
-        png=figure("{task}", "tsd_convergence.png"),
+        png=report(
+            figure("{task}", "tsd_convergence.png"),
+            caption="../report/convergence.rst",
+            category="Saliency",
+            subcategory="{task}",
+        ),
         pdf=figure("{task}", "tsd_convergence.pdf"),
     log:
         log_path("{task}", "tsd_convergence.log"),

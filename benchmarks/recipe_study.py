@@ -76,7 +76,7 @@ RECIPES: dict[str, tuple[dict, int]] = {
     # Twice the width of w32_sample for as many steps: about 2.2x its training CPU.
     "w64_sample": ({"prediction_type": "sample"}, 10000),
 }
-# Success floors of issue 12 (pooled over the final runs), drawn for reference.
+# The success each task's B3 was wanted to reach (pooled over the final runs), drawn for reference.
 FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}
 RECIPE_COLUMNS = ("down_dims", "horizon", "n_action_steps", "batch_size", "lr", "lr_schedule",
                   "prediction_type", "obs_keys")
@@ -270,7 +270,7 @@ def plot(rows: list[dict], path: Path) -> None:
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
         if task in FLOORS:
             ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
-            ax.annotate(f"issue 12 floor {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",
+            ax.annotate(f"target {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",
                         xytext=(3, 3), fontsize=7, color="grey")
         ax.set_title(f"Time to success: {task} B3, {n_episodes} episodes per point, eval seed "
                      f"{rows[0]['eval_seed']}", fontsize=9)

@@ -1,6 +1,6 @@
 """The ``code`` part of every cached rule's key covers exactly the sources its command imports.
 
-The probe of issue 14, with real Snakemake: copy the tracked files to a temporary clone, load the
+The probe, with real Snakemake: copy the tracked files to a temporary clone, load the
 workflow with Snakemake's API under configs/smoke.yaml (dry run) and record each cached rule's
 params; then append a comment line to one module at a time, reload, and see which rules' params
 changed. The modules a rule needs are found independently of :mod:`tsdpipe.workflow.codedigest`, by the

@@ -1,6 +1,6 @@
 # One command for the main job, one for the tests; both set up .venv first if needed.
 #   make all      snakemake -j2 all on config.yaml      (CONFIG=..., JOBS=... to change)
-#   make test     the test suite                         (PYTEST_ARGS=... to pass options)
+#   make test     the test suite on 2 workers            (PYTEST_ARGS=..., TEST_WORKERS=...)
 #   make smoke    the whole pipeline on configs/smoke.yaml
 #   make slurm-test  the smoke run through profiles/slurm on a local SLURM cluster (root, Debian)
 #   make lint     snakemake --lint and snakefmt --check;  make report: the smoke run's HTML report
@@ -11,6 +11,8 @@ STAMP := $(VENV)/.installed
 CONFIG ?= config.yaml
 JOBS ?= 2
 PYTEST_ARGS ?=
+# Test workers (pytest-xdist): whole test files go to one worker, the smoke run is made once.
+TEST_WORKERS ?= 2
 SNAKEMAKE_ARGS ?=
 
 # Rules run `python -m ...`: the project's venv must come first on PATH.
@@ -37,7 +39,7 @@ smoke: venv
 	snakemake -j$(JOBS) all --configfile configs/smoke.yaml $(SNAKEMAKE_ARGS)
 
 test: venv
-	python -m pytest $(PYTEST_ARGS)
+	python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 # Starts SLURM daemons on 127.0.0.1 (installing them with apt if missing), stops them at the end.
 slurm-test: venv

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 
 import pytest
+from filelock import FileLock
 
 from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
 
@@ -29,17 +31,25 @@ def snakemake_run():
 
 @pytest.fixture(scope="session")
 def smoke_first_run(tmp_path_factory):
-    """One complete smoke run from scratch, with its own empty cache.
+    """One complete smoke run from scratch, with its own empty cache, made once per test session.
 
     Returns {"work", "cache", "log", "outputs", "manifest"}; ``outputs`` (sha256 of the
     deterministic outputs) and ``manifest`` (results/smoke/manifest.json) are taken right after
-    the run, before any test changes the folder.
+    the run. The workers of a parallel session (pytest-xdist) share it: the first to need it makes
+    it under a file lock, the others wait for it and read its record. No test changes its folders
+    (a test that changes them works on copies, :func:`helpers.copy_cache`).
     """
-    root = tmp_path_factory.mktemp("smoke_first_run")
-    work, cache = root / "work", root / "cache"
-    work.mkdir()
-    cache.mkdir()
-    proc = run_snakemake(work, "-j2", "all", "--configfile", str(SMOKE_CONFIG), cache_dir=cache)
-    return {"work": work, "cache": cache, "log": proc.stdout + proc.stderr,
-            "outputs": deterministic_outputs(work),
-            "manifest": json.loads((work / "results" / "smoke" / "manifest.json").read_text())}
+    parallel = os.environ.get("PYTEST_XDIST_WORKER") is not None
+    base = tmp_path_factory.getbasetemp().parent if parallel else tmp_path_factory.getbasetemp()
+    root, record = base / "smoke_first_run", base / "smoke_first_run.json"
+    with FileLock(str(base / "smoke_first_run.lock")):
+        if not record.exists():
+            shutil.rmtree(root, ignore_errors=True)  # what a failed attempt of another worker left
+            work, cache = root / "work", root / "cache"
+            work.mkdir(parents=True)
+            cache.mkdir()
+            proc = run_snakemake(work, "-j2", "all", "--configfile", str(SMOKE_CONFIG), cache_dir=cache)
+            made = {"log": proc.stdout + proc.stderr, "outputs": deterministic_outputs(work),
+                    "manifest": json.loads((work / "results" / "smoke" / "manifest.json").read_text())}
+            record.write_text(json.dumps(made))
+    return {"work": root / "work", "cache": root / "cache", **json.loads(record.read_text())}

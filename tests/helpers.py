@@ -154,6 +154,12 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
 # ----------------------------------------------------------------------------------------------
 
 
+def copy_cache(source: Path, dest: Path) -> Path:
+    """A copy of a Snakemake output cache (its entries, symlinks kept) that a test may change."""
+    shutil.copytree(source, dest, symlinks=True)
+    return dest
+
+
 def copy_repository(dest: Path) -> Path:
     """The repository's files as git sees them (tracked, plus new files not ignored)."""
     listed = subprocess.run(["git", "-C", str(REPO), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],

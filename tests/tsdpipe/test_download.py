@@ -288,7 +288,9 @@ def closed_port() -> int:
         return sock.getsockname()[1]
 
 
-@pytest.mark.parametrize("endpoint", [f"http://127.0.0.1:{closed_port()}", "http://nonexistent.invalid"])
+# fixed ids: the closed port differs between the collections of parallel test workers
+@pytest.mark.parametrize("endpoint", [f"http://127.0.0.1:{closed_port()}", "http://nonexistent.invalid"],
+                         ids=["closed-port", "unknown-host"])
 def test_offline_fails_with_hint(tmp_path, kind, endpoint):
     dest = tmp_path / "lift.hdf5"
     with pytest.raises(dl.OfflineError) as info:

@@ -64,7 +64,7 @@ def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(
 
 def test_a_second_live_run_in_the_same_folder_is_refused(tmp_path):
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from tsdpipe import runlock; runlock.claim(sys.argv[1]);"
+        [sys.executable, "-c", "import sys, time; from tsdpipe.workflow import runlock; runlock.claim(sys.argv[1]);"
          " print('held', flush=True); time.sleep(60)", str(tmp_path)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"

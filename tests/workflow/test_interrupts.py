@@ -11,7 +11,6 @@ configuration.
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -22,7 +21,7 @@ import psutil
 import pytest
 import yaml
 
-from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake, smoke_command
+from helpers import SMOKE_CONFIG, copy_cache, deterministic_outputs, run_snakemake, smoke_command
 
 # Trainings long enough, and evaluations with two workers each, so that both run at once; an
 # evaluation takes one of the three job slots, so a training runs beside it.
@@ -100,11 +99,6 @@ def _describe(pids: list[int]) -> list[str]:
     return described
 
 
-def _copy_cache(source: Path, dest: Path) -> Path:
-    shutil.copytree(source, dest, symlinks=True)
-    return dest
-
-
 def _interrupt(case: str, target: str, signals: list, command: list[str], work: Path, cache: Path, log: Path):
     """Start the run, signal it once a training and an evaluation overlap, check every process ends."""
     with open(log, "w") as out:
@@ -161,7 +155,7 @@ def uninterrupted(smoke_first_run, tmp_path_factory):
     configs = ["--configfile", str(SMOKE_CONFIG), str(overlap), *OVERLAP_ARGS]
     reference = root / "reference"
     reference.mkdir()
-    run_snakemake(reference, "all", *configs, cache_dir=_copy_cache(smoke_first_run["cache"], root / "cache"))
+    run_snakemake(reference, "all", *configs, cache_dir=copy_cache(smoke_first_run["cache"], root / "cache"))
     return configs, deterministic_outputs(reference)
 
 
@@ -172,7 +166,7 @@ def test_an_interrupt_ends_every_process_of_the_run_and_the_rerun_completes(
     # every case starts from the same state, the smoke run's cache (demos, TSD, datasets) and no
     # results, so that each has trainings and evaluations left to overlap
     configs, expected = uninterrupted
-    work, cache = tmp_path / "work", _copy_cache(smoke_first_run["cache"], tmp_path / "cache")
+    work, cache = tmp_path / "work", copy_cache(smoke_first_run["cache"], tmp_path / "cache")
     work.mkdir()
     command = smoke_command(work)
     command = command[: command.index("-j2")] + ["all", *configs]

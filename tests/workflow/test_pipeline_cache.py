@@ -1,24 +1,27 @@
 """Content-addressed caching, shown with real Snakemake runs of the smoke configuration.
 
-After ``rm -rf results`` a rerun restores every cached artifact without recomputing; changing one
+A rerun without results restores every cached artifact without recomputing; changing one
 parameter recomputes only the rule it feeds (and its dependents); reverting it hits the cache.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 
 import pytest
 
-from helpers import SMOKE_CONFIG, SMOKE_DATASETS, check_smoke_outputs, computed, restored, run_snakemake
+from helpers import SMOKE_CONFIG, SMOKE_DATASETS, check_smoke_outputs, computed, copy_cache, restored, run_snakemake
 
 
 @pytest.mark.slow
 def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependents(smoke_first_run, tmp_path):
-    work, cache = smoke_first_run["work"], smoke_first_run["cache"]
+    # the reruns work in a folder of their own, on a copy of the first run's cache: other tests
+    # read the first run at the same time
+    first_work = smoke_first_run["work"]
+    work, cache = tmp_path / "work", copy_cache(smoke_first_run["cache"], tmp_path / "cache")
+    work.mkdir()
     config = SMOKE_CONFIG
 
     def run(*extra):
@@ -39,11 +42,10 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
 
     first = smoke_first_run["log"]
     assert computed(first) == {demos, stats, replay} | digests | saliency | datasets | policies | evals
-    check_smoke_outputs(work, names)
-    generation = json.loads((work / stats).read_text())
+    check_smoke_outputs(first_work, names)
+    generation = json.loads((first_work / stats).read_text())
 
-    shutil.rmtree(work / "results")
-    second = run()
+    second = run()  # no results in this folder: every artifact comes from the cache
     assert computed(second) == set()
     assert computed(first) <= restored(second)
     # the restored figures are the first run's, wall time included: nothing was regenerated

@@ -1,4 +1,8 @@
-"""``python -m tsd``: the detector on Robomimic demonstration files.
+"""``python -m tsd``: the detector on demonstrations and recordings.
+
+Inputs: a Robomimic HDF5 file (``robot*_eef_pos``), a LeRobot v3.0 dataset folder, a NumPy
+``.npz`` or a CSV file (:mod:`tsdcore.recordings`; for the last three ``--position`` names the
+end-effector position, e.g. ``observation.state:0:3`` or ``ee_x,ee_y,ee_z``).
 
 Verbs
 -----
@@ -35,52 +39,36 @@ def make_config(path: Path | None, overrides: dict) -> TSDConfig:
     return from_mapping(TSDConfig, values, what="TSD")
 
 
-def arm_prefixes(demo_file: Path) -> list[str]:
-    """Observation prefixes of the arms in a file: robot0_, robot1_, ... (those with eef_pos)."""
-    from tsdcore import robomimic_io
+def read_input(args: argparse.Namespace):
+    """The input's trajectories (:class:`tsdcore.recordings.Trajectories`) by the reader options."""
+    from tsdcore.recordings import read_trajectories
 
-    names = robomimic_io.list_demos(demo_file)
-    if not names:
-        raise ValueError(f"{demo_file}: no demos")
-    with robomimic_io.open_file(demo_file) as f:
-        obs = f["data"][names[0]].get("obs")
-        keys = sorted(obs.keys()) if obs is not None else []
-    arms = [k[: -len("eef_pos")] for k in keys if k.startswith("robot") and k.endswith("_eef_pos")]
-    if not arms:
-        raise KeyError(f"{demo_file}: data/{names[0]}/obs has no robot*_eef_pos key (end-effector positions)")
-    return arms
+    return read_trajectories(args.input, position=args.position, quaternion=args.quaternion,
+                             orientation=args.orientation, episode_column=args.episode_column, fps=args.fps,
+                             default_hz=args.hz)
 
 
-def detect_file(args: argparse.Namespace) -> tuple[list[str], float, dict, dict]:
-    """Detect every arm of a demo file: demo names, rate (Hz), {arm: Saliency}, {arm: positions}."""
+def detect_file(args: argparse.Namespace) -> tuple:
+    """Detect every arm of an input: (trajectories, {arm: Saliency})."""
     from tsd.detect import detect
-    from tsdcore import robomimic_io
     from tsdcore.settings import parse_assignments
-    from tsdcore.validate import validate_demo_file
 
     config = make_config(args.config, parse_assignments(args.set))
-    validate_demo_file(args.input)
-    names = robomimic_io.list_demos(args.input)
-    env_args = robomimic_io.read_env_args(args.input)
-    hz = float(env_args.get("env_kwargs", {}).get("control_freq", args.hz))
-    per_arm, positions_per_arm = {}, {}
-    for arm in arm_prefixes(args.input):
-        positions = robomimic_io.read_obs_key(args.input, f"{arm}eef_pos")
-        quats = robomimic_io.read_obs_key(args.input, f"{arm}eef_quat") if args.orientation else None
-        per_arm[arm.rstrip("_")] = detect(positions, hz=hz, orientations=quats, config=config)
-        positions_per_arm[arm.rstrip("_")] = positions
-    return names, hz, per_arm, positions_per_arm
+    recording = read_input(args)
+    per_arm = {arm: detect(positions, hz=recording.hz, orientations=recording.orientations.get(arm), config=config)
+               for arm, positions in recording.positions.items()}
+    return recording, per_arm
 
 
 def _cmd_detect(args: argparse.Namespace) -> None:
     from tsdcore.saliency_file import write_saliency
-    from tsdcore import integrity
 
     start = time.perf_counter()
-    names, hz, per_arm, _ = detect_file(args)
+    recording, per_arm = detect_file(args)
+    names = recording.names
     seconds = time.perf_counter() - start
     write_saliency(args.out, names, per_arm, source_file=str(args.input),
-                   source_sha256=integrity.digest(args.input), hz=hz)
+                   source_sha256=recording.source_sha256, hz=recording.hz)
     precise = sum(int(m.sum()) for s in per_arm.values() for m in s.precise)
     agile = sum(int(m.sum()) for s in per_arm.values() for m in s.agile)
     total = sum(len(m) for s in per_arm.values() for m in s.precise)
@@ -100,10 +88,10 @@ def _cmd_convergence(args: argparse.Namespace) -> None:
     from tsdcore.figure_file import save
     from tsdcore.cli_util import write_json
 
-    names, _, per_arm, positions = detect_file(args)
-    result = {"demos": len(names), "max_demos": args.max_demos, "arms": {}}
+    recording, per_arm = detect_file(args)
+    result = {"demos": len(recording.names), "max_demos": args.max_demos, "arms": {}}
     for arm, sal in per_arm.items():
-        curves = convergence(positions[arm], sal, max_demos=args.max_demos)
+        curves = convergence(recording.positions[arm], sal, max_demos=args.max_demos)
         # NaN (undefined at n = 1) is written as null
         as_list = lambda a: [None if not np.isfinite(v) else float(v) for v in a]  # noqa: E731
         result["arms"][arm] = {"n": curves.n.tolist(), "delta_m": as_list(curves.delta_m),
@@ -121,16 +109,20 @@ def _cmd_plot(args: argparse.Namespace) -> None:
     from tsd.precise import rejected_dips
     from tsdcore.figure_file import save
     from tsdcore.saliency_file import read_arm, read_masks
-    from tsdcore import robomimic_io
 
     names, _, _, attrs = read_masks(args.saliency)
     hz = float(attrs["hz"])
+    args.input, args.orientation, args.quaternion = args.demos, False, None
+    recording = read_input(args)
+    if recording.names != names:
+        raise ValueError(f"{args.demos}: its episodes are not those of {args.saliency} "
+                         f"({len(recording.names)} against {len(names)})")
     title = args.title or Path(args.demos).parent.name
     arms = {arm: read_arm(args.saliency, arm) for arm in json.loads(attrs["arms"])}
     config = json.loads(attrs["config"])
     paths, entropy, centripetal = {}, {}, []
     for arm, data in arms.items():
-        positions = robomimic_io.read_obs_key(args.demos, f"{arm}_eef_pos")
+        positions = recording.positions[arm]
         demos = data["demos"]
         paths[arm] = (positions, [demos[n]["precise"].astype(bool) for n in names],
                       [demos[n]["agile"].astype(bool) for n in names])
@@ -154,21 +146,35 @@ def _cmd_plot(args: argparse.Namespace) -> None:
         save(figures[name], f"{args.prefix}{name}")
 
 
+def _add_reader_options(p: argparse.ArgumentParser) -> None:
+    """How a recording's trajectories are found (LeRobot, npz, CSV inputs)."""
+    p.add_argument("--position", default=None, metavar="FEATURE",
+                   help="end-effector position of a recording: NAME[:START:STOP] (LeRobot, npz) or "
+                        "three CSV columns x,y,z (m)")
+    p.add_argument("--episode-column", default=None,
+                   help="episode ids of an npz / CSV file (default episode_index / episode)")
+    p.add_argument("--fps", type=float, default=None, help="frame rate of an npz / CSV file that does not record it")
+    p.add_argument("--hz", type=float, default=20.0, help="rate of a Robomimic file whose env_args has no control_freq")
+
+
 def _add_detector_options(p: argparse.ArgumentParser) -> None:
     """Input and detector options shared by the verbs that run the detector."""
-    p.add_argument("input", type=Path, help="Robomimic HDF5 (obs/robot*_eef_pos)")
+    p.add_argument("input", type=Path,
+                   help="Robomimic HDF5 (obs/robot*_eef_pos), LeRobot v3.0 folder, .npz or .csv")
+    _add_reader_options(p)
     p.add_argument("--orientation", action="store_true",
-                   help="use robot*_eef_quat in the DTW distance (needs orientation_weight_m_per_rad > 0)")
+                   help="use robot*_eef_quat (Robomimic) in the DTW distance (needs orientation_weight_m_per_rad > 0)")
+    p.add_argument("--quaternion", default=None, metavar="FEATURE",
+                   help="orientation of a recording (x, y, z, w), as --position; for the DTW distance")
     p.add_argument("--config", type=Path, default=None, help="YAML mapping of TSDConfig fields")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a TSDConfig field")
-    p.add_argument("--hz", type=float, default=20.0, help="sampling rate if env_args has no control_freq")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m tsd", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
-    p = verbs.add_parser("detect", help="masks and curves of a Robomimic demo file")
+    p = verbs.add_parser("detect", help="masks and curves of every demo or episode")
     _add_detector_options(p)
     p.add_argument("--out", type=Path, required=True, help="saliency file (HDF5)")
     p.add_argument("--summary", type=Path, default=None, help="JSON of label shares and timing")
@@ -182,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_cmd_convergence)
     p = verbs.add_parser("plot", help="saliency figures of a task")
     p.add_argument("saliency", type=Path)
-    p.add_argument("--demos", type=Path, required=True, help="the demo file the saliency came from")
+    p.add_argument("--demos", type=Path, required=True, help="the demos or recording the saliency came from")
+    _add_reader_options(p)
     p.add_argument("--prefix", required=True, help="path prefix: writes <prefix>trajectories.png|pdf, ...")
     p.add_argument("--title", default=None)
     p.add_argument("--max-demos", type=int, default=30)

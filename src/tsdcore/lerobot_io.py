@@ -1,0 +1,334 @@
+"""LeRobot v3.0 datasets on disk: read their frames, write new ones (no LeRobot needed).
+
+Layout (``codebase_version`` ``v3.0``)::
+
+    meta/info.json                         fps, features {name: {dtype, shape, names}}, path templates
+    meta/tasks.parquet                     task_index, task (the task's text as the index)
+    meta/episodes/chunk-*/file-*.parquet   one row per episode: episode_index, length, tasks,
+                                           data/chunk_index, data/file_index,
+                                           dataset_from_index, dataset_to_index,
+                                           videos/<key>/{chunk_index, file_index, from_timestamp,
+                                           to_timestamp} for every video feature
+    data/chunk-*/file-*.parquet            one row per frame: every non-video feature, timestamp,
+                                           frame_index, episode_index, index, task_index
+    videos/<key>/chunk-*/file-*.mp4        a camera stream shared by several episodes
+
+Only ``pyarrow`` is used. Every problem with a dataset (a missing file or feature, an unknown
+``codebase_version``, a truncated parquet file, NaN, an empty episode) is a ValueError naming
+the file and the field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+CODEBASE_VERSION = "v3.0"
+INFO = "meta/info.json"
+EPISODES_GLOB = "meta/episodes/chunk-*/file-*.parquet"
+DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+# Columns every data file has besides the features; LeRobot lists them as features too.
+FRAME_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+
+
+@dataclass(frozen=True)
+class FeatureSlice:
+    """A feature of a recording and the columns of it that hold a quantity.
+
+    ``observation.state:0:3`` is columns 0, 1, 2 of ``observation.state``; a bare name is the
+    whole feature.
+    """
+
+    name: str
+    start: int | None = None
+    stop: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> FeatureSlice:
+        name, *bounds = text.rsplit(":", 2) if text.count(":") >= 2 else (text,)
+        if not name:
+            raise ValueError(f"feature {text!r}: no name (expected NAME or NAME:START:STOP)")
+        if not bounds:
+            return cls(name)
+        try:
+            start, stop = (int(b) for b in bounds)
+        except ValueError:
+            raise ValueError(f"feature {text!r}: START and STOP must be integers (NAME:START:STOP)") from None
+        if not 0 <= start < stop:
+            raise ValueError(f"feature {text!r}: needs 0 <= START < STOP")
+        return cls(name, start, stop)
+
+    def __str__(self) -> str:
+        return self.name if self.start is None else f"{self.name}:{self.start}:{self.stop}"
+
+    def take(self, values: np.ndarray, where: str) -> np.ndarray:
+        """The sliced columns of a (T, D) array; ValueError naming ``where`` if D is too small."""
+        values = np.asarray(values)
+        if values.ndim == 1:
+            values = values[:, None]
+        if self.stop is not None and values.shape[1] < self.stop:
+            raise ValueError(f"{where}: feature '{self.name}' has {values.shape[1]} columns, {self} needs {self.stop}")
+        return values[:, self.start:self.stop]
+
+
+@dataclass
+class Episodes:
+    """Frames of a recording, per episode.
+
+    Attributes
+    ----------
+    names : ``episode_<index>`` per episode, in index order.
+    index : the source's episode index of each.
+    features : {feature name: list of (T_i, ...) arrays}, the features asked for.
+    fps : frames per second (Hz).
+    source_sha256 : sha256 over the files read (paths and bytes).
+    frame_ranges : (N, 2) global frame indices ``[from, to)`` of each episode in the source.
+    """
+
+    names: list[str]
+    index: list[int]
+    features: dict[str, list[np.ndarray]]
+    fps: float
+    source_sha256: str
+    frame_ranges: np.ndarray
+
+
+def _fail(path: Path, message: str) -> ValueError:
+    return ValueError(f"{path}: {message}")
+
+
+def read_info(root: str | Path) -> dict:
+    """``meta/info.json``, checked: a v3.0 dataset with a positive fps and a features mapping."""
+    path = Path(root) / INFO
+    if not path.is_file():
+        raise _fail(path, "no such file (a LeRobot v3.0 dataset has meta/info.json)")
+    try:
+        info = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise _fail(path, f"not JSON ({err})") from None
+    version = info.get("codebase_version") if isinstance(info, dict) else None
+    if version != CODEBASE_VERSION:
+        raise _fail(path, f"codebase_version {version!r} is not supported (expected {CODEBASE_VERSION!r}; "
+                          "convert older datasets with LeRobot's own converter)")
+    fps = info.get("fps")
+    if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not fps > 0:
+        raise _fail(path, f"fps {fps!r} is not a positive number")
+    if not isinstance(info.get("features"), dict) or not info["features"]:
+        raise _fail(path, "no 'features' mapping")
+    return info
+
+
+def _read_table(path: Path, columns: Sequence[str] | None = None):
+    import pyarrow.parquet as pq
+    from pyarrow import ArrowException
+
+    if not path.is_file():
+        raise _fail(path, "no such file (named by the episodes metadata)")
+    try:
+        return pq.read_table(path, columns=list(columns) if columns is not None else None)
+    except (ArrowException, OSError) as err:
+        raise _fail(path, f"cannot be read as parquet, truncated or damaged? ({err})") from None
+
+
+def _column(table, name: str, path: Path) -> np.ndarray:
+    """A column as an array: list columns (a vector feature) become (rows, D)."""
+    if name not in table.column_names:
+        raise _fail(path, f"no column '{name}' (columns: {', '.join(table.column_names)})")
+    column = table.column(name)
+    import pyarrow as pa
+
+    if pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type) or pa.types.is_large_list(column.type):
+        values = column.combine_chunks()
+        flat = np.asarray(values.flatten().to_numpy(zero_copy_only=False))
+        return flat.reshape(len(values), -1) if len(values) else flat.reshape(0, 0)
+    return np.asarray(column.to_numpy(zero_copy_only=False))
+
+
+def read_episodes_table(root: str | Path) -> list[dict]:
+    """One dict per episode (the episodes metadata, without its ``stats/`` columns), by index."""
+    root = Path(root)
+    paths = sorted(root.glob(EPISODES_GLOB))
+    if not paths:
+        raise _fail(root / "meta" / "episodes", "no episodes metadata (chunk-*/file-*.parquet)")
+    rows = []
+    for path in paths:
+        table = _read_table(path)
+        keep = [c for c in table.column_names if not c.startswith("stats/")]
+        for needed in ("episode_index", "length", "data/chunk_index", "data/file_index"):
+            if needed not in keep:
+                raise _fail(path, f"no column '{needed}'")
+        rows += table.select(keep).to_pylist()
+    rows.sort(key=lambda r: r["episode_index"])
+    return rows
+
+
+def _digest(root: Path, files: Sequence[Path]) -> str:
+    digest = hashlib.sha256()
+    for path in sorted(set(files)):
+        content = path.read_bytes()
+        digest.update(f"{path.relative_to(root).as_posix()}\0{len(content)}\0".encode())
+        digest.update(content)
+    return digest.hexdigest()
+
+
+def read_lerobot(root: str | Path, features: Sequence[str]) -> Episodes:
+    """The frames of ``features`` (names in ``meta/info.json``) of every episode, in frame order.
+
+    Raises
+    ------
+    ValueError : a feature is absent (the message lists those present), a video feature is asked
+        for, a value is NaN or infinite, an episode has no frames or not its recorded length, or
+        a file is missing or unreadable; each names the file and the field.
+    """
+    root = Path(root)
+    info = read_info(root)
+    declared = info["features"]
+    for name in features:
+        if name not in declared:
+            numeric = [k for k, v in declared.items() if v.get("dtype") not in ("video", "image", "string")
+                       and k not in FRAME_COLUMNS]
+            raise _fail(root / INFO, f"no feature '{name}'; numeric features: {', '.join(numeric) or 'none'}")
+        if declared[name].get("dtype") in ("video", "image"):
+            raise _fail(root / INFO, f"feature '{name}' is a camera stream, not a trajectory")
+    episodes = read_episodes_table(root)
+    template = info.get("data_path", DATA_PATH)
+    by_file: dict[Path, list[dict]] = {}
+    for row in episodes:
+        path = root / template.format(chunk_index=row["data/chunk_index"], file_index=row["data/file_index"])
+        by_file.setdefault(path, []).append(row)
+    values: dict[str, dict[int, np.ndarray]] = {name: {} for name in features}
+    ranges: dict[int, tuple[int, int]] = {}
+    for path, rows in by_file.items():
+        table = _read_table(path, [*features, "episode_index", "frame_index", "index"])
+        episode_of = _column(table, "episode_index", path)
+        frame_of = _column(table, "frame_index", path)
+        index_of = _column(table, "index", path)
+        columns = {name: _column(table, name, path) for name in features}
+        for row in rows:
+            ep = int(row["episode_index"])
+            rows_of = np.flatnonzero(episode_of == ep)
+            if len(rows_of) == 0:
+                raise _fail(path, f"episode {ep}: no frames (its metadata says length {row['length']})")
+            if len(rows_of) != int(row["length"]):
+                raise _fail(path, f"episode {ep}: {len(rows_of)} frames, its metadata says length {row['length']}")
+            rows_of = rows_of[np.argsort(frame_of[rows_of], kind="stable")]
+            ranges[ep] = (int(index_of[rows_of].min()), int(index_of[rows_of].max()) + 1)
+            for name in features:
+                array = columns[name][rows_of]
+                if array.dtype.kind == "f" and not np.isfinite(array).all():
+                    frame = int(frame_of[rows_of][np.flatnonzero(~np.isfinite(array).reshape(len(array), -1).all(1))[0]])
+                    raise _fail(path, f"feature '{name}', episode {ep}, frame {frame}: NaN or infinite value")
+                values[name][ep] = array
+    order = [int(r["episode_index"]) for r in episodes]
+    files = [root / INFO, *sorted(root.glob(EPISODES_GLOB)), *by_file]
+    return Episodes(names=[f"episode_{ep}" for ep in order], index=order,
+                    features={name: [values[name][ep] for ep in order] for name in features},
+                    fps=float(info["fps"]), source_sha256=_digest(root, files),
+                    frame_ranges=np.array([ranges[ep] for ep in order], int).reshape(-1, 2))
+
+
+def _feature_spec(array: np.ndarray) -> dict:
+    shape = list(array.shape[1:]) or [1]
+    return {"dtype": str(array.dtype), "shape": shape, "names": None}
+
+
+def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]], fps: float, *,
+                  task: str = "", robot_type: str | None = None) -> None:
+    """A LeRobot v3.0 dataset of numeric features, all episodes in one data file.
+
+    ``episodes``: per episode {feature name: (T, ...) array}, the same features in every one.
+    ``root`` must not exist yet (nothing is overwritten); it is written under a temporary name
+    and renamed when complete.
+    """
+    import os
+    import shutil
+    import tempfile
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    if root.exists():
+        raise _fail(root, "exists already; a dataset is never written over")
+    if not episodes:
+        raise ValueError(f"{root}: no episodes to write")
+    names = list(episodes[0])
+    lengths = [len(next(iter(ep.values()))) for ep in episodes]
+    for i, ep in enumerate(episodes):
+        if list(ep) != names:
+            raise ValueError(f"{root}: episode {i} has features {list(ep)}, episode 0 {names}")
+        if lengths[i] == 0:
+            raise ValueError(f"{root}: episode {i} is empty")
+        for name, array in ep.items():
+            if len(array) != lengths[i]:
+                raise ValueError(f"{root}: episode {i}, feature '{name}': {len(array)} frames, expected {lengths[i]}")
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        starts = np.concatenate([[0], np.cumsum(lengths)])
+        frames = {name: np.concatenate([np.asarray(ep[name]) for ep in episodes]) for name in names}
+        columns = {}
+        for name, array in frames.items():
+            flat = array.reshape(len(array), -1)
+            columns[name] = (pa.FixedSizeListArray.from_arrays(pa.array(flat.ravel()), flat.shape[1])
+                             if array.ndim > 1 else pa.array(array))
+        n = int(starts[-1])
+        columns["timestamp"] = pa.array(np.concatenate([np.arange(t) / fps for t in lengths]).astype(np.float32))
+        columns["frame_index"] = pa.array(np.concatenate([np.arange(t) for t in lengths]).astype(np.int64))
+        columns["episode_index"] = pa.array(np.repeat(np.arange(len(episodes)), lengths).astype(np.int64))
+        columns["index"] = pa.array(np.arange(n, dtype=np.int64))
+        columns["task_index"] = pa.array(np.zeros(n, np.int64))
+        data = tmp / DATA_PATH.format(chunk_index=0, file_index=0)
+        data.parent.mkdir(parents=True)
+        pq.write_table(pa.table(columns), data)
+        meta = tmp / "meta" / "episodes" / "chunk-000" / "file-000.parquet"
+        meta.parent.mkdir(parents=True)
+        pq.write_table(pa.table({
+            "episode_index": pa.array(np.arange(len(episodes), dtype=np.int64)),
+            "tasks": pa.array([[task]] * len(episodes), pa.list_(pa.string())),
+            "length": pa.array(np.asarray(lengths, np.int64)),
+            "data/chunk_index": pa.array(np.zeros(len(episodes), np.int64)),
+            "data/file_index": pa.array(np.zeros(len(episodes), np.int64)),
+            "dataset_from_index": pa.array(starts[:-1].astype(np.int64)),
+            "dataset_to_index": pa.array(starts[1:].astype(np.int64)),
+            "meta/episodes/chunk_index": pa.array(np.zeros(len(episodes), np.int64)),
+            "meta/episodes/file_index": pa.array(np.zeros(len(episodes), np.int64)),
+        }), meta)
+        pq.write_table(pa.table({"task_index": pa.array([0], pa.int64()), "__index_level_0__": pa.array([task])}),
+                       tmp / "meta" / "tasks.parquet")
+        features = {name: _feature_spec(np.asarray(episodes[0][name])) for name in names}
+        features.update({
+            "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+            **{c: {"dtype": "int64", "shape": [1], "names": None} for c in FRAME_COLUMNS[1:]},
+        })
+        info = {"codebase_version": CODEBASE_VERSION, "robot_type": robot_type, "total_episodes": len(episodes),
+                "total_frames": n, "total_tasks": 1, "chunks_size": 1000, "data_files_size_in_mb": 100,
+                "video_files_size_in_mb": 200, "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
+                "data_path": DATA_PATH, "video_path": None, "features": features}
+        (tmp / INFO).write_text(json.dumps(info, indent=4) + "\n")
+        os.replace(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
+    """A LeRobot v3.0 dataset of a Robomimic file: every low-dim observation as
+    ``observation.<key>`` and the actions as ``action``, values and dtypes unchanged, one
+    episode per demo in demo order; the fps is the file's control frequency (20 if unset)."""
+    from tsdcore import robomimic_io
+
+    env_args = robomimic_io.read_env_args(demo_file)
+    fps = float(env_args.get("env_kwargs", {}).get("control_freq", 20.0))
+    episodes = []
+    for _, demo in robomimic_io.iter_demos(demo_file):
+        episode = {f"observation.{key}": np.asarray(value) for key, value in sorted(demo.obs.items())}
+        episode["action"] = np.asarray(demo.actions)
+        episodes.append(episode)
+    write_lerobot(root, episodes, fps, task=str(env_args.get("env_name", "")))

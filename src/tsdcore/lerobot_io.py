@@ -103,6 +103,35 @@ def _fail(path: Path, message: str) -> ValueError:
     return ValueError(f"{path}: {message}")
 
 
+def numeric_features(info: dict) -> list[str]:
+    """Per-frame features stored in the data files, less the frame bookkeeping columns."""
+    return [k for k, v in info["features"].items()
+            if v.get("dtype") not in ("video", "image", "string") and k not in FRAME_COLUMNS]
+
+
+def video_features(info: dict) -> list[str]:
+    return [k for k, v in info["features"].items() if v.get("dtype") == "video"]
+
+
+@dataclass(frozen=True)
+class VideoRef:
+    """Where an episode's frames of one camera are: a file of the dataset and a time range (s)."""
+
+    chunk_index: int
+    file_index: int
+    from_timestamp: float
+    to_timestamp: float
+
+
+def video_refs(root: str | Path, rows: Sequence[dict], key: str) -> list[VideoRef]:
+    """Each episode's :class:`VideoRef` for camera ``key`` from the episodes metadata rows."""
+    names = [f"videos/{key}/{field}" for field in ("chunk_index", "file_index", "from_timestamp", "to_timestamp")]
+    missing = [n for n in names if n not in rows[0]]
+    if missing:
+        raise _fail(Path(root) / "meta" / "episodes", f"no column '{missing[0]}' for video feature '{key}'")
+    return [VideoRef(int(r[names[0]]), int(r[names[1]]), float(r[names[2]]), float(r[names[3]])) for r in rows]
+
+
 def read_info(root: str | Path) -> dict:
     """``meta/info.json``, checked: a v3.0 dataset with a positive fps and a features mapping."""
     path = Path(root) / INFO
@@ -239,10 +268,18 @@ def _feature_spec(array: np.ndarray) -> dict:
 
 
 def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]], fps: float, *,
-                  task: str = "", robot_type: str | None = None) -> None:
+                  task: str = "", robot_type: str | None = None, tasks: Sequence[str] | None = None,
+                  episode_metadata: Sequence[Mapping] | None = None,
+                  videos: Mapping[str, tuple[dict, Sequence[VideoRef]]] | None = None,
+                  video_source: str | Path | None = None, video_path: str = VIDEO_PATH) -> None:
     """A LeRobot v3.0 dataset of numeric features, all episodes in one data file.
 
-    ``episodes``: per episode {feature name: (T, ...) array}, the same features in every one.
+    ``episodes``: per episode {feature name: (T, ...) array}, the same features in every one; a
+    ``task_index`` array, if given, indexes ``tasks`` (default: one task, ``task``, for every
+    frame). ``episode_metadata``: extra columns of each episode's metadata row (e.g. its source
+    episode and frame range). ``videos``: {camera key: (its feature spec, one :class:`VideoRef`
+    per episode)}; the referenced files are taken from the dataset at ``video_source`` (same
+    relative paths, ``video_path``) and linked or copied, never re-encoded.
     ``root`` must not exist yet (nothing is overwritten); it is written under a temporary name
     and renamed when complete.
     """
@@ -258,10 +295,11 @@ def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]]
         raise _fail(root, "exists already; a dataset is never written over")
     if not episodes:
         raise ValueError(f"{root}: no episodes to write")
-    names = list(episodes[0])
+    names = [k for k in episodes[0] if k != "task_index"]
+    tasks = list(tasks) if tasks is not None else [task]
     lengths = [len(next(iter(ep.values()))) for ep in episodes]
     for i, ep in enumerate(episodes):
-        if list(ep) != names:
+        if [k for k in ep if k != "task_index"] != names:
             raise ValueError(f"{root}: episode {i} has features {list(ep)}, episode 0 {names}")
         if lengths[i] == 0:
             raise ValueError(f"{root}: episode {i} is empty")
@@ -283,15 +321,20 @@ def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]]
         columns["frame_index"] = pa.array(np.concatenate([np.arange(t) for t in lengths]).astype(np.int64))
         columns["episode_index"] = pa.array(np.repeat(np.arange(len(episodes)), lengths).astype(np.int64))
         columns["index"] = pa.array(np.arange(n, dtype=np.int64))
-        columns["task_index"] = pa.array(np.zeros(n, np.int64))
+        task_index = np.concatenate([np.asarray(ep.get("task_index", np.zeros(t)), np.int64)
+                                     for ep, t in zip(episodes, lengths)])
+        if task_index.min() < 0 or task_index.max() >= len(tasks):
+            raise ValueError(f"{root}: task_index outside the {len(tasks)} task(s)")
+        columns["task_index"] = pa.array(task_index)
         data = tmp / DATA_PATH.format(chunk_index=0, file_index=0)
         data.parent.mkdir(parents=True)
         pq.write_table(pa.table(columns), data)
         meta = tmp / "meta" / "episodes" / "chunk-000" / "file-000.parquet"
         meta.parent.mkdir(parents=True)
-        pq.write_table(pa.table({
+        per_episode = {
             "episode_index": pa.array(np.arange(len(episodes), dtype=np.int64)),
-            "tasks": pa.array([[task]] * len(episodes), pa.list_(pa.string())),
+            "tasks": pa.array([sorted({tasks[k] for k in np.unique(task_index[a:b])})
+                               for a, b in zip(starts[:-1], starts[1:])], pa.list_(pa.string())),
             "length": pa.array(np.asarray(lengths, np.int64)),
             "data/chunk_index": pa.array(np.zeros(len(episodes), np.int64)),
             "data/file_index": pa.array(np.zeros(len(episodes), np.int64)),
@@ -299,23 +342,54 @@ def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]]
             "dataset_to_index": pa.array(starts[1:].astype(np.int64)),
             "meta/episodes/chunk_index": pa.array(np.zeros(len(episodes), np.int64)),
             "meta/episodes/file_index": pa.array(np.zeros(len(episodes), np.int64)),
-        }), meta)
-        pq.write_table(pa.table({"task_index": pa.array([0], pa.int64()), "__index_level_0__": pa.array([task])}),
-                       tmp / "meta" / "tasks.parquet")
+        }
+        for key, (_, refs) in (videos or {}).items():
+            if len(refs) != len(episodes):
+                raise ValueError(f"{root}: {len(refs)} video references of '{key}' for {len(episodes)} episodes")
+            per_episode[f"videos/{key}/chunk_index"] = pa.array([r.chunk_index for r in refs], pa.int64())
+            per_episode[f"videos/{key}/file_index"] = pa.array([r.file_index for r in refs], pa.int64())
+            per_episode[f"videos/{key}/from_timestamp"] = pa.array([r.from_timestamp for r in refs], pa.float64())
+            per_episode[f"videos/{key}/to_timestamp"] = pa.array([r.to_timestamp for r in refs], pa.float64())
+            for chunk, file in sorted({(r.chunk_index, r.file_index) for r in refs}):
+                rel = video_path.format(video_key=key, chunk_index=chunk, file_index=file)
+                _link_or_copy(Path(video_source) / rel, tmp / rel)
+        for column in (episode_metadata[0] if episode_metadata else {}):
+            per_episode[column] = pa.array([m[column] for m in episode_metadata])
+        pq.write_table(pa.table(per_episode), meta)
+        import pandas as pd
+
+        # LeRobot reads the tasks with pandas, the task's text as the index
+        pd.DataFrame({"task_index": np.arange(len(tasks), dtype=np.int64)}, index=list(tasks)).to_parquet(
+            tmp / "meta" / "tasks.parquet")
         features = {name: _feature_spec(np.asarray(episodes[0][name])) for name in names}
+        features.update({key: dict(spec) for key, (spec, _) in (videos or {}).items()})
         features.update({
             "timestamp": {"dtype": "float32", "shape": [1], "names": None},
             **{c: {"dtype": "int64", "shape": [1], "names": None} for c in FRAME_COLUMNS[1:]},
         })
         info = {"codebase_version": CODEBASE_VERSION, "robot_type": robot_type, "total_episodes": len(episodes),
-                "total_frames": n, "total_tasks": 1, "chunks_size": 1000, "data_files_size_in_mb": 100,
+                "total_frames": n, "total_tasks": len(tasks), "chunks_size": 1000, "data_files_size_in_mb": 100,
                 "video_files_size_in_mb": 200, "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
-                "data_path": DATA_PATH, "video_path": None, "features": features}
+                "data_path": DATA_PATH, "video_path": video_path if videos else None, "features": features}
         (tmp / INFO).write_text(json.dumps(info, indent=4) + "\n")
         os.replace(tmp, root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _link_or_copy(source: Path, dest: Path) -> None:
+    """A hard link where the file system allows one (the bytes are shared), else a copy."""
+    import os
+    import shutil
+
+    if not source.is_file():
+        raise _fail(source, "no such video file (named by the episodes metadata)")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(source, dest)
+    except OSError:
+        shutil.copyfile(source, dest)
 
 
 def from_robomimic(demo_file: str | Path, root: str | Path) -> None:

@@ -1,0 +1,128 @@
+"""Condensed datasets of a recorded LeRobot v3.0 dataset, written as LeRobot datasets whose camera
+streams point into the source's MP4 file (tsdpipe/datasets/recorded.py)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tsd.__main__ import main as tsd_main
+from tsdcore import lerobot_io
+from tsdcore.cli_util import run_cli
+from tsdpipe.datasets import recorded
+
+FPS = 10.0
+LENGTHS = (60, 48, 72, 54, 66, 57)
+CAMERA = "observation.images.front"
+SIDE = 32
+
+
+def _pattern(frame: int) -> tuple[int, int]:
+    """The colour (red, green) of the camera's frame ``frame``: unique per frame, far apart."""
+    return 30 + (frame % 10) * 20, 30 + (frame // 10) * 5
+
+
+def _trajectory(rng, length: int) -> np.ndarray:
+    """A pick-like path (m): a fast transit, a slow precise approach to a fixed spot, a transit."""
+    t = np.linspace(0, 1, length)[:, None]
+    target = np.array([0.5, 0.0, 0.1])
+    start, end = rng.normal([0.2, 0.3, 0.3], 0.05), rng.normal([0.2, -0.3, 0.3], 0.05)
+    slow = np.clip((t - 0.35) / 0.3, 0, 1)
+    path = np.where(t < 0.35, start + (target + rng.normal(0, 0.003, 3) - start) * (t / 0.35),
+                    np.where(t < 0.65, target + rng.normal(0, 0.0005, (length, 3)) * slow,
+                             target + (end - target) * ((t - 0.65) / 0.35)))
+    return path + rng.normal(0, 0.0005, (length, 3))
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """Six episodes with a state, an action and one camera whose frames all lie in one MP4 file."""
+    import av
+
+    root = tmp_path_factory.mktemp("recorded")
+    rng = np.random.default_rng(0)
+    episodes = [{"observation.state": np.hstack([_trajectory(rng, n), rng.normal(size=(n, 2))]),
+                 "action": rng.normal(size=(n, 7)).astype(np.float32),
+                 "task_index": np.full(n, i % 2)} for i, n in enumerate(LENGTHS)]
+    video = root / "frames" / lerobot_io.VIDEO_PATH.format(video_key=CAMERA, chunk_index=0, file_index=0)
+    video.parent.mkdir(parents=True)
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=int(FPS))
+        stream.width = stream.height = SIDE
+        stream.pix_fmt = "yuv444p"
+        stream.options = {"crf": "0"}
+        for frame in range(sum(LENGTHS)):
+            image = np.zeros((SIDE, SIDE, 3), np.uint8)
+            image[..., 0], image[..., 1] = _pattern(frame)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    starts = np.cumsum([0, *LENGTHS])
+    refs = [lerobot_io.VideoRef(0, 0, a / FPS, b / FPS) for a, b in zip(starts[:-1], starts[1:])]
+    spec = {"dtype": "video", "shape": [SIDE, SIDE, 3], "names": ["height", "width", "channels"],
+            "info": {"video.fps": FPS, "video.codec": "h264", "video.pix_fmt": "yuv444p"}}
+    lerobot_io.write_lerobot(root / "lerobot", episodes, FPS, tasks=["pick", "place"],
+                             videos={CAMERA: (spec, refs)}, video_source=root / "frames")
+    assert run_cli(tsd_main, ["detect", str(root / "lerobot"), "--position", "observation.state:0:3",
+                              "--out", str(root / "saliency.h5")]) == 0
+    return root
+
+
+def _decoded_frames(path) -> list[np.ndarray]:
+    import av
+
+    with av.open(str(path)) as container:
+        return [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
+
+
+@pytest.mark.parametrize("name", ["B3", "B2", "B1", "A2"])
+def test_every_kept_frame_has_the_source_values_and_the_source_camera_frame(recording, tmp_path, name):
+    out = tmp_path / name
+    row = recorded.build(recording / "lerobot", recording / "saliency.h5", name, out, recorded.BuildParams())
+    source = lerobot_io.read_lerobot(recording / "lerobot", ["observation.state", "action", "task_index"])
+    built = lerobot_io.read_lerobot(out, ["observation.state", "action", "task_index"])
+    rows = lerobot_io.read_episodes_table(out)
+    assert row["segments"] == len(rows) and row["frames"] == sum(r["length"] for r in rows)
+    frames = _decoded_frames(out / lerobot_io.VIDEO_PATH.format(video_key=CAMERA, chunk_index=0, file_index=0))
+    refs = lerobot_io.video_refs(out, rows, CAMERA)
+    source_starts = np.cumsum([0, *LENGTHS])
+    for k, meta in enumerate(rows):
+        ep, a, b = meta["source_episode_index"], meta["source_from_frame"], meta["source_to_frame"]
+        for feature in ("observation.state", "action", "task_index"):
+            assert np.array_equal(built.features[feature][k], source.features[feature][ep][a:b])
+            assert built.features[feature][k].dtype == source.features[feature][ep].dtype
+        assert meta["tasks"] == [["pick", "place"][ep % 2]]
+        first = round(refs[k].from_timestamp * FPS)
+        assert first == source_starts[ep] + a and round(refs[k].to_timestamp * FPS) == source_starts[ep] + b
+        for j in range(b - a):  # the camera frame the reference points at is the source's own
+            red, green = frames[first + j][SIDE // 2, SIDE // 2, :2].astype(int)
+            assert abs(red - _pattern(source_starts[ep] + a + j)[0]) <= 3
+            assert abs(green - _pattern(source_starts[ep] + a + j)[1]) <= 2
+    info = json.loads((out / "meta/info.json").read_text())
+    assert info["features"][CAMERA]["dtype"] == "video" and info["total_frames"] == row["frames"]
+    if name == "B3":
+        assert row["frames"] == sum(LENGTHS) and row["segments"] == len(LENGTHS)
+    else:
+        assert 0 < row["frames"] < sum(LENGTHS)
+
+
+def test_the_random_set_matches_the_condensed_set_s_size(recording, tmp_path):
+    rows = {name: recorded.build(recording / "lerobot", recording / "saliency.h5", name, tmp_path / name,
+                                 recorded.BuildParams()) for name in ("B1", "B2")}
+    assert rows["B1"]["frames"] == rows["B2"]["frames"]
+
+
+def test_the_cli_refuses_a_saliency_file_of_another_recording_and_writes_nothing(recording, tmp_path, capsys):
+    other = tmp_path / "other"
+    lerobot_io.write_lerobot(other, [{"observation.state": np.zeros((20, 5))}] * 3, FPS)
+    argv = ["build", "--recording", str(other), "--saliency", str(recording / "saliency.h5"), "--name", "B2",
+            "--out", str(tmp_path / "B2"), "--row", str(tmp_path / "B2.json")]
+    assert run_cli(recorded.main, argv) == 2
+    assert "computed from a different recording" in capsys.readouterr().err
+    assert not (tmp_path / "B2").exists() and not (tmp_path / "B2.json").exists()
+    argv[2], argv[8] = str(recording / "lerobot"), str(recording / "lerobot")  # an existing folder as --out
+    assert run_cli(recorded.main, argv) == 2
+    assert "exists already" in capsys.readouterr().err

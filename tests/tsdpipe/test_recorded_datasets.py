@@ -11,6 +11,7 @@ import pytest
 from tsd.__main__ import main as tsd_main
 from tsdcore import lerobot_io
 from tsdcore.cli_util import run_cli
+from helpers import REPO
 from tsdpipe.datasets import recorded
 
 FPS = 10.0
@@ -126,3 +127,54 @@ def test_the_cli_refuses_a_saliency_file_of_another_recording_and_writes_nothing
     argv[2], argv[8] = str(recording / "lerobot"), str(recording / "lerobot")  # an existing folder as --out
     assert run_cli(recorded.main, argv) == 2
     assert "exists already" in capsys.readouterr().err
+
+
+COMPAT = REPO / "tests" / "lerobot_compat"
+
+
+@pytest.fixture(scope="session")
+def lerobot_python():
+    """The python of a venv with LeRobot's own loader (lerobot-dataset), built from
+    tests/lerobot_compat/requirements.lock at .venv-lerobot the first time (about 2 minutes, 1.8 GB;
+    PyPI must be reachable then) and rebuilt when the lock changes."""
+    import hashlib
+    import subprocess
+    import sys
+
+    from filelock import FileLock
+
+    venv = REPO / ".venv-lerobot"
+    lock = COMPAT / "requirements.lock"
+    stamp = venv / ".installed"
+    wanted = hashlib.sha256(lock.read_bytes()).hexdigest()
+    with FileLock(str(REPO / ".venv-lerobot.lock")):
+        if not stamp.is_file() or stamp.read_text() != wanted:
+            subprocess.run([sys.executable, "-m", "venv", "--clear", str(venv)], check=True)
+            done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
+                                   "--disable-pip-version-check", "-r", str(lock)], capture_output=True, text=True)
+            assert done.returncode == 0, f"building {venv} from {lock} failed:\n{done.stderr[-3000:]}"
+            stamp.write_text(wanted)
+    return venv / "bin" / "python"
+
+
+@pytest.mark.slow
+def test_lerobot_s_own_loader_returns_the_source_s_values_and_camera_frames_at_every_kept_frame(
+        recording, tmp_path, lerobot_python):
+    import subprocess
+
+    out = tmp_path / "B2"
+    recorded.build(recording / "lerobot", recording / "saliency.h5", "B2", out, recorded.BuildParams())
+    rows = lerobot_io.read_episodes_table(out)
+    source_starts = np.cumsum([0, *LENGTHS])
+    np.savez(tmp_path / "map.npz",
+             source_index=np.concatenate([source_starts[r["source_episode_index"]] + np.arange(r["source_from_frame"],
+                                                                                              r["source_to_frame"])
+                                          for r in rows]),
+             episode_index=np.concatenate([np.full(r["length"], r["episode_index"]) for r in rows]),
+             frame_index=np.concatenate([np.arange(r["length"]) for r in rows]))
+    check = subprocess.run([str(lerobot_python), str(COMPAT / "check_dataset.py"), str(recording / "lerobot"), str(out),
+                            str(tmp_path / "map.npz")], capture_output=True, text=True,
+                           env={"HF_HUB_OFFLINE": "1", "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+    assert check.returncode == 0, check.stdout + check.stderr[-3000:]
+    report = json.loads(check.stdout.strip().splitlines()[-1])
+    assert report["frames"] == sum(r["length"] for r in rows) and report["mismatches"] == []

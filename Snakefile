@@ -15,11 +15,14 @@ include: "rules/tsd.smk"
 include: "rules/datasets.smk"
 include: "rules/policy.smk"
 include: "rules/report.smk"
+include: "rules/recordings.smk"
 
 
 # Cheap summaries run where Snakemake runs, not as cluster jobs (each would wait for a status poll).
 localrules:
     tsd_figures,
+    recording_figures,
+    recording_frames_table,
     frames_table,
     success_table,
     failures,
@@ -37,3 +40,4 @@ rule all:
         dataset_targets(),
         policy_targets(),
         report_targets(),
+        recording_targets(),

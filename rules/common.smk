@@ -65,6 +65,15 @@ onstart:
 
 
 RESULTS = config["results_dir"]
+
+
+# A task is one simulated task's name, a recording a name of config `recordings` (no slashes: a
+# recording's outputs lie under results/recorded/<name>/, out of reach of the {task} rules).
+wildcard_constraints:
+    task="[a-z_]+",
+    recording="[A-Za-z0-9_.-]+",
+
+
 TASKS = config["tasks"]
 
 
@@ -182,6 +191,49 @@ def dataset_inputs(wildcards):
     return inputs
 
 
+# Recorded LeRobot datasets (rules/recordings.smk), by name, and the datasets each gets: those of
+# datasets.names built from masks alone (expansion re-records with the simulator).
+RECORDINGS = config["recordings"]
+RECORDED_DATASET_NAMES = [n for n in DATASET_NAMES if n in SLICED_DATASETS]
+
+
+def recording_setting(name, key):
+    return RECORDINGS[name].get(key)
+
+
+def recording_reader(name, orientation=True):
+    """`python -m tsd` options that find a recording's end-effector position (and orientation)."""
+    options = f"--position {shlex.quote(RECORDINGS[name]['position'])}"
+    quaternion = RECORDINGS[name].get("quaternion")
+    if orientation and quaternion:
+        options += f" --quaternion {shlex.quote(quaternion)}"
+    return options
+
+
+def recording_files(name, videos):
+    """The files of a recording that its rules read, so that their content keys the cache: the
+    metadata and data files, and with ``videos`` the camera streams a dataset links to.
+    """
+    root = Path(RECORDINGS[name]["path"])
+    if not (root / "meta" / "info.json").is_file():
+        raise WorkflowError(
+            f"recordings.{name}.path: {root} has no meta/info.json (not a LeRobot v3.0 dataset)"
+        )
+    patterns = ["meta/info.json", "meta/tasks.parquet", "meta/episodes/*/*.parquet"]
+    patterns += ["data/*/*.parquet"] + (["videos/*/*/*.mp4"] if videos else [])
+    return sorted(str(p) for pattern in patterns for p in root.glob(pattern))
+
+
+def recording_dataset_inputs(wildcards):
+    """A recorded dataset's inputs: the recording, plus its TSD masks unless it keeps every frame."""
+    inputs = {"files": recording_files(wildcards.recording, videos=True)}
+    if wildcards.name not in FULL_DATASETS:
+        inputs["saliency"] = rules.recording_saliency.output.saliency.format(
+            recording=wildcards.recording
+        )
+    return inputs
+
+
 def policy_seeds(name):
     """Training seeds of dataset ``name``."""
     return config["policy"]["seeds_by_dataset"].get(name, config["policy"]["seeds"])
@@ -265,6 +317,28 @@ def policy_targets():
         rules.failures.output.csv,
         rules.failures.output.comparisons,
     ]
+
+
+def recording_targets():
+    """Every output of every recording (none without recordings)."""
+    if not RECORDINGS:
+        return []
+    per_recording = [
+        rules.recording_saliency.output.saliency,
+        rules.recording_convergence.output.curves,
+        rules.recording_convergence.output.png,
+        rules.recording_convergence.output.pdf,
+        *rules.recording_figures.output.figures,
+    ]
+    return (
+        expand(per_recording, recording=RECORDINGS)
+        + expand(
+            rules.recording_dataset.output.data,
+            recording=RECORDINGS,
+            name=RECORDED_DATASET_NAMES,
+        )
+        + [rules.recording_frames_table.output.csv]
+    )
 
 
 def figure_targets():

@@ -26,7 +26,7 @@ import yaml
 from PIL import Image
 
 from policy.config import PolicyConfig
-from tsdcore import robomimic_io, sim
+from tsdcore import lerobot_io, robomimic_io, sim
 from tsdcore.validate import validate_demo_file
 from tsdpipe.reports.tables import manifest_entry, read_failure_table
 
@@ -392,3 +392,62 @@ class Server(http.server.ThreadingHTTPServer):
     def __exit__(self, *exc):
         self.shutdown()
         self.server_close()
+
+
+# A recorded LeRobot dataset with a camera (tests of tsdpipe.datasets.recorded and rules/recordings.smk)
+
+RECORDING_FPS = 10.0
+RECORDING_LENGTHS = (60, 48, 72, 54, 66, 57)
+RECORDING_CAMERA = "observation.images.front"
+RECORDING_SIDE = 32
+
+
+def camera_pattern(frame: int) -> tuple[int, int]:
+    """The colour (red, green) of the camera's frame ``frame``: unique per frame, far apart."""
+    return 30 + (frame % 10) * 20, 30 + (frame // 10) * 5
+
+
+def pick_like_path(rng, length: int) -> np.ndarray:
+    """A pick-like path (m): a fast transit, a slow precise approach to a fixed spot, a transit."""
+    t = np.linspace(0, 1, length)[:, None]
+    target = np.array([0.5, 0.0, 0.1])
+    start, end = rng.normal([0.2, 0.3, 0.3], 0.05), rng.normal([0.2, -0.3, 0.3], 0.05)
+    slow = np.clip((t - 0.35) / 0.3, 0, 1)
+    path = np.where(t < 0.35, start + (target + rng.normal(0, 0.003, 3) - start) * (t / 0.35),
+                    np.where(t < 0.65, target + rng.normal(0, 0.0005, (length, 3)) * slow,
+                             target + (end - target) * ((t - 0.65) / 0.35)))
+    return path + rng.normal(0, 0.0005, (length, 3))
+
+
+def write_synthetic_recording(root: Path) -> Path:
+    """Six episodes with a state, an action and one camera whose frames all lie in one MP4 file
+    (encoded with PyAV, frame ``i`` coloured :func:`camera_pattern`): the dataset at ``root / "lerobot"``."""
+    import av
+
+    rng = np.random.default_rng(0)
+    episodes = [{"observation.state": np.hstack([pick_like_path(rng, n), rng.normal(size=(n, 2))]),
+                 "action": rng.normal(size=(n, 7)).astype(np.float32),
+                 "task_index": np.full(n, i % 2)} for i, n in enumerate(RECORDING_LENGTHS)]
+    video = root / "frames" / lerobot_io.VIDEO_PATH.format(video_key=RECORDING_CAMERA, chunk_index=0, file_index=0)
+    video.parent.mkdir(parents=True)
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=int(RECORDING_FPS))
+        stream.width = stream.height = RECORDING_SIDE
+        stream.pix_fmt = "yuv444p"
+        stream.options = {"crf": "0"}
+        for frame in range(sum(RECORDING_LENGTHS)):
+            image = np.zeros((RECORDING_SIDE, RECORDING_SIDE, 3), np.uint8)
+            image[..., 0], image[..., 1] = camera_pattern(frame)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    starts = np.cumsum([0, *RECORDING_LENGTHS])
+    refs = [lerobot_io.VideoRef(0, 0, a / RECORDING_FPS, b / RECORDING_FPS) for a, b in zip(starts[:-1], starts[1:])]
+    spec = {"dtype": "video", "shape": [RECORDING_SIDE, RECORDING_SIDE, 3], "names": ["height", "width", "channels"],
+            "info": {"video.fps": RECORDING_FPS, "video.codec": "h264", "video.pix_fmt": "yuv444p"}}
+    lerobot_io.write_lerobot(root / "lerobot", episodes, RECORDING_FPS, tasks=["pick", "place"],
+                             videos={RECORDING_CAMERA: (spec, refs)}, video_source=root / "frames")
+    return root / "lerobot"
+
+

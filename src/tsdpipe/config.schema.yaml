@@ -175,6 +175,32 @@ properties:
             type: [integer, "null"]
             minimum: 1
             default: null
+  recordings:
+    description: >
+      Recorded LeRobot v3.0 datasets (your own robot's demonstrations), each under a name of your
+      choice: TSD saliency, its figures and convergence, and every dataset of datasets.names but the
+      expansion ones, written as LeRobot datasets, with their frame counts in
+      tables/frames_recorded.csv. No policies (there is no simulator). `snakemake -j2 recordings`
+      runs only these.
+    type: object
+    default: {}
+    propertyNames:
+      pattern: "^[A-Za-z0-9_.-]+$"
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [path, position]
+      properties:
+        path:
+          description: The dataset folder (meta/info.json, meta/episodes, data, videos), relative to the working directory or absolute.
+          type: string
+        position:
+          description: "The feature holding the end-effector position (m), NAME[:START:STOP], e.g. observation.state:0:3."
+          type: string
+        quaternion:
+          description: The feature holding its orientation quaternion (x, y, z, w), for the DTW distance; null = none.
+          type: [string, "null"]
+          default: null
   policy:
     description: Diffusion Policy training and robosuite evaluation (stages 4-5).
     type: object

@@ -11,62 +11,16 @@ import pytest
 from tsd.__main__ import main as tsd_main
 from tsdcore import lerobot_io
 from tsdcore.cli_util import run_cli
-from helpers import REPO
+from helpers import REPO, RECORDING_CAMERA as CAMERA, RECORDING_FPS as FPS, RECORDING_LENGTHS as LENGTHS
+from helpers import RECORDING_SIDE as SIDE, camera_pattern, write_synthetic_recording
 from tsdpipe.datasets import recorded
-
-FPS = 10.0
-LENGTHS = (60, 48, 72, 54, 66, 57)
-CAMERA = "observation.images.front"
-SIDE = 32
-
-
-def _pattern(frame: int) -> tuple[int, int]:
-    """The colour (red, green) of the camera's frame ``frame``: unique per frame, far apart."""
-    return 30 + (frame % 10) * 20, 30 + (frame // 10) * 5
-
-
-def _trajectory(rng, length: int) -> np.ndarray:
-    """A pick-like path (m): a fast transit, a slow precise approach to a fixed spot, a transit."""
-    t = np.linspace(0, 1, length)[:, None]
-    target = np.array([0.5, 0.0, 0.1])
-    start, end = rng.normal([0.2, 0.3, 0.3], 0.05), rng.normal([0.2, -0.3, 0.3], 0.05)
-    slow = np.clip((t - 0.35) / 0.3, 0, 1)
-    path = np.where(t < 0.35, start + (target + rng.normal(0, 0.003, 3) - start) * (t / 0.35),
-                    np.where(t < 0.65, target + rng.normal(0, 0.0005, (length, 3)) * slow,
-                             target + (end - target) * ((t - 0.65) / 0.35)))
-    return path + rng.normal(0, 0.0005, (length, 3))
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    """Six episodes with a state, an action and one camera whose frames all lie in one MP4 file."""
-    import av
-
+    """The synthetic recording (helpers.write_synthetic_recording) and its saliency file."""
     root = tmp_path_factory.mktemp("recorded")
-    rng = np.random.default_rng(0)
-    episodes = [{"observation.state": np.hstack([_trajectory(rng, n), rng.normal(size=(n, 2))]),
-                 "action": rng.normal(size=(n, 7)).astype(np.float32),
-                 "task_index": np.full(n, i % 2)} for i, n in enumerate(LENGTHS)]
-    video = root / "frames" / lerobot_io.VIDEO_PATH.format(video_key=CAMERA, chunk_index=0, file_index=0)
-    video.parent.mkdir(parents=True)
-    with av.open(str(video), "w") as container:
-        stream = container.add_stream("libx264", rate=int(FPS))
-        stream.width = stream.height = SIDE
-        stream.pix_fmt = "yuv444p"
-        stream.options = {"crf": "0"}
-        for frame in range(sum(LENGTHS)):
-            image = np.zeros((SIDE, SIDE, 3), np.uint8)
-            image[..., 0], image[..., 1] = _pattern(frame)
-            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-    starts = np.cumsum([0, *LENGTHS])
-    refs = [lerobot_io.VideoRef(0, 0, a / FPS, b / FPS) for a, b in zip(starts[:-1], starts[1:])]
-    spec = {"dtype": "video", "shape": [SIDE, SIDE, 3], "names": ["height", "width", "channels"],
-            "info": {"video.fps": FPS, "video.codec": "h264", "video.pix_fmt": "yuv444p"}}
-    lerobot_io.write_lerobot(root / "lerobot", episodes, FPS, tasks=["pick", "place"],
-                             videos={CAMERA: (spec, refs)}, video_source=root / "frames")
+    write_synthetic_recording(root)
     assert run_cli(tsd_main, ["detect", str(root / "lerobot"), "--position", "observation.state:0:3",
                               "--out", str(root / "saliency.h5")]) == 0
     return root
@@ -100,8 +54,8 @@ def test_every_kept_frame_has_the_source_values_and_the_source_camera_frame(reco
         assert first == source_starts[ep] + a and round(refs[k].to_timestamp * FPS) == source_starts[ep] + b
         for j in range(b - a):  # the camera frame the reference points at is the source's own
             red, green = frames[first + j][SIDE // 2, SIDE // 2, :2].astype(int)
-            assert abs(red - _pattern(source_starts[ep] + a + j)[0]) <= 3
-            assert abs(green - _pattern(source_starts[ep] + a + j)[1]) <= 2
+            assert abs(red - camera_pattern(source_starts[ep] + a + j)[0]) <= 3
+            assert abs(green - camera_pattern(source_starts[ep] + a + j)[1]) <= 2
     info = json.loads((out / "meta/info.json").read_text())
     assert info["features"][CAMERA]["dtype"] == "video" and info["total_frames"] == row["frames"]
     if name == "B3":

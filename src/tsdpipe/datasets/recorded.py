@@ -111,13 +111,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def run(args):
         (params,) = settings_from_args(args.set, BuildParams)
-        write_json(args.row, build(args.recording, args.saliency, args.name, args.out, params))
+        write_json(args.row, {"task": args.task, **build(args.recording, args.saliency, args.name, args.out, params)})
 
     parser = argparse.ArgumentParser(prog="python -m tsdpipe.datasets.recorded", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
     p = verbs.add_parser("build", help="one dataset of a recording, as a LeRobot v3.0 dataset")
     p.add_argument("--recording", type=Path, required=True, help="the LeRobot v3.0 dataset folder")
+    p.add_argument("--task", default="recording", help="the recording's name in the frame-count row")
     p.add_argument("--saliency", type=Path, default=None, help="its saliency file (python -m tsd detect)")
     p.add_argument("--name", required=True, help="A1-A3, B1-B3, B2_no_agile, B2_no_precise")
     p.add_argument("--out", type=Path, required=True, help="the new dataset's folder (must not exist)")

@@ -406,3 +406,54 @@ def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
         episode["action"] = np.asarray(demo.actions)
         episodes.append(episode)
     write_lerobot(root, episodes, fps, task=str(env_args.get("env_name", "")))
+
+
+def fetch_from_hub(repo_id: str, dest: str | Path, *, revision: str = "main", endpoint: str | None = None,
+                   videos: bool = True) -> Path:
+    """A LeRobot v3.0 dataset of the Hugging Face Hub, downloaded to the folder ``dest``.
+
+    Only what the dataset's own metadata names is fetched, no repository listing: ``meta/info.json``,
+    ``meta/tasks.parquet``, the episodes metadata files (``chunk-c/file-f`` in order until one is
+    missing), then the data files and (with ``videos``) the camera files its episodes refer to.
+    Files already in ``dest`` with the Hub's content are not fetched again (``huggingface_hub``).
+    ``endpoint``: a Hub mirror (default ``HF_ENDPOINT`` or huggingface.co).
+    """
+    import os
+
+    from huggingface_hub import hf_hub_download
+    from huggingface_hub.errors import RemoteEntryNotFoundError
+
+    dest = Path(dest)
+    endpoint = endpoint or os.environ.get("HF_ENDPOINT") or None
+
+    def get(name: str, required: bool = True) -> bool:
+        try:
+            hf_hub_download(repo_id, name, repo_type="dataset", revision=revision, local_dir=dest,
+                            endpoint=endpoint)
+        except RemoteEntryNotFoundError:  # the Hub answered: no such file (not: unreachable)
+            if required:
+                raise ValueError(f"hub dataset {repo_id}@{revision}: no file {name} (named by its metadata)") from None
+            return False
+        return True
+
+    get(INFO)
+    info = read_info(dest)
+    get("meta/tasks.parquet", required=False)
+    chunk = 0
+    while True:
+        file = 0
+        while get(f"meta/episodes/chunk-{chunk:03d}/file-{file:03d}.parquet", required=chunk == file == 0):
+            file += 1
+        if file == 0:
+            break
+        chunk += 1
+    rows = read_episodes_table(dest)
+    template = info.get("data_path", DATA_PATH)
+    for chunk_index, file_index in sorted({(r["data/chunk_index"], r["data/file_index"]) for r in rows}):
+        get(template.format(chunk_index=chunk_index, file_index=file_index))
+    if videos:
+        video_template = info.get("video_path") or VIDEO_PATH
+        for key in video_features(info):
+            for ref in sorted({(r.chunk_index, r.file_index) for r in video_refs(dest, rows, key)}):
+                get(video_template.format(video_key=key, chunk_index=ref[0], file_index=ref[1]))
+    return dest

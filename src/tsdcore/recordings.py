@@ -54,6 +54,35 @@ class Trajectories:
     source_sha256: str
 
 
+HUB_ID = r"[A-Za-z0-9][\w.-]*/[\w.-]+"
+
+
+def hub_folder(repo_id: str) -> Path:
+    """Where a Hub dataset is kept locally: ``$TSD_RECORDINGS`` (default ~/.cache/tsd-repro/recordings)."""
+    import os
+
+    root = Path(os.environ.get("TSD_RECORDINGS", Path.home() / ".cache" / "tsd-repro" / "recordings"))
+    return root / repo_id.replace("/", "--")
+
+
+def resolve(path: str | Path) -> Path:
+    """A local recording as it is; a Hugging Face Hub dataset id (``org/name``) that is not a local
+    path, downloaded to :func:`hub_folder` first (:func:`tsdcore.lerobot_io.fetch_from_hub`)."""
+    import re
+
+    if Path(path).exists() or not re.fullmatch(HUB_ID, str(path)):
+        return Path(path)
+    from tsdcore.lerobot_io import fetch_from_hub
+
+    try:
+        return fetch_from_hub(str(path), hub_folder(str(path)), videos=False)
+    except ValueError:
+        raise
+    except Exception as err:  # the Hub client's errors: offline, not found, refused
+        raise ValueError(f"{path}: no such file or folder, and fetching it as a Hugging Face Hub dataset failed "
+                         f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+
+
 def recording_format(path: str | Path) -> str:
     """``lerobot``, ``npz``, ``csv`` or ``robomimic``, from the path."""
     path = Path(path)
@@ -235,6 +264,8 @@ def read_trajectories(path: str | Path, *, position: str | None = None, quaterni
 
     Parameters
     ----------
+    path : a file or folder, or a Hugging Face Hub dataset id (``org/name``, LeRobot v3.0; fetched
+        once, see :func:`resolve`).
     position : where the end-effector position is: ``NAME[:START:STOP]`` (LeRobot, npz) or three
         comma-separated column names (CSV). Required for those, unused for Robomimic files.
     quaternion : the same for an orientation quaternion (x, y, z, w); Robomimic files use
@@ -243,6 +274,7 @@ def read_trajectories(path: str | Path, *, position: str | None = None, quaterni
     fps : frame rate of npz and CSV files that do not record it (Hz).
     default_hz : rate of a Robomimic file whose ``env_args`` has no ``control_freq``.
     """
+    path = resolve(path)
     kind = recording_format(path)
     if kind == "robomimic":
         return from_robomimic(path, orientation, default_hz)

@@ -193,3 +193,36 @@ def test_a_dataset_is_never_written_over(tmp_path):
     with pytest.raises(ValueError, match="exists already"):
         lerobot_io.write_lerobot(root, [{"a": np.ones((3, 2))}], 10.0)
     assert (root / "meta/info.json").read_text() == before
+
+
+def test_a_hub_dataset_id_is_fetched_by_what_its_metadata_names_and_read_like_a_local_folder(
+        scripted, tmp_path, monkeypatch):
+    from helpers import Server, hub_env
+
+    hub_env(monkeypatch, tmp_path)
+    local = scripted / "lerobot"
+    with Server() as server:
+        server.files = {p.relative_to(local).as_posix(): p.read_bytes() for p in local.rglob("*") if p.is_file()}
+        monkeypatch.setenv("HF_ENDPOINT", server.endpoint)
+        monkeypatch.setenv("TSD_RECORDINGS", str(tmp_path / "recordings"))
+        fetched = read_trajectories("test/recording", position=POSITION)
+        asked = {r["path"].rsplit("/resolve/main/", 1)[-1] for r in server.gets()}
+        again = len(server.gets())
+        read_trajectories("test/recording", position=POSITION)  # the local copy, nothing fetched
+        assert len(server.gets()) == again
+    here = read_trajectories(local, position=POSITION)
+    assert fetched.names == here.names and fetched.source_sha256 == here.source_sha256
+    assert all(np.array_equal(a, b) for a, b in zip(fetched.positions["robot0"], here.positions["robot0"]))
+    # fetched: what the metadata names (the probes for a second episodes file found none)
+    assert asked == {"meta/info.json", "meta/tasks.parquet", "meta/episodes/chunk-000/file-000.parquet",
+                     "data/chunk-000/file-000.parquet"}
+
+
+def test_an_unreachable_hub_id_is_one_clear_error(tmp_path, monkeypatch):
+    from helpers import hub_env
+
+    hub_env(monkeypatch, tmp_path)
+    monkeypatch.setenv("HF_ENDPOINT", "http://127.0.0.1:9")  # nothing listens there
+    monkeypatch.setenv("TSD_RECORDINGS", str(tmp_path / "recordings"))
+    with pytest.raises(ValueError, match="no/such: no such file or folder, and fetching it as a Hugging Face Hub"):
+        read_trajectories("no/such", position=POSITION)

@@ -71,8 +71,9 @@ def test_the_blocks_are_filled_from_the_tables_with_the_verdict_and_figures(run)
     assert "| task | B1 | B2 | B3 |" in text
     assert "| can | 49.2% [" in text and ", 3 seeds | 92.5% [" in text  # 59/120 and 111/120
     assert "results of commit abcdef0" in text and "evaluation seed 0, 40 episodes per policy" in text
-    assert "**can**: the TSD-condensed B2 is below the full B3 -42.5 pp [" in text
-    assert "and level with the random B1 +0.8 pp [" in text and "is not reproduced." in text
+    assert "**can**: B2 − B3 -42.5 pp [" in text and "], resolved; B2 − B1 +0.8 pp [" in text
+    assert "], not resolved: the TSD-condensed set is not shown better than the random set of the same size " \
+           "and is below the full set" in text
     assert "![paired differences of success](docs/figures/comparisons.png)" in text
 
     details = results_page.read_text()
@@ -102,3 +103,21 @@ def test_an_unknown_block_name_is_named(run, capsys):
     doc.write_text(GLANCE.replace("glance", "glimpse"))
     assert _publish(run, doc) != 0
     assert "unknown generated block(s) ['glimpse']" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("full, rand, expected", [
+    ((-0.26, -0.55, 0.0, False), (-0.29, -0.57, -0.06, True), "worse than the random set of the same size"),
+    ((-0.08, -0.20, 0.01, False), (-0.07, -0.19, 0.01, False), "not shown better than the random set of the same "
+                                                               "size: the claim's"),
+    ((-0.10, -0.18, -0.02, True), (0.15, 0.05, 0.25, True), "beats the random one but is below the full set"),
+    ((-0.02, -0.10, 0.06, False), (0.15, 0.05, 0.25, True), "not resolved from the full set: the claim holds"),
+])
+def test_the_verdict_counts_only_resolved_differences(full, rand, expected):
+    import pandas as pd
+
+    from tsdpipe.reports.publish import verdict
+
+    rows = [{"task": "can", "dataset_a": "B2", "dataset_b": b, "diff": d, "ci_low": lo, "ci_high": hi, "resolved": r}
+            for b, (d, lo, hi, r) in (("B3", full), ("B1", rand))]
+    text = verdict("can", pd.DataFrame(rows))
+    assert expected in text and "level" not in text

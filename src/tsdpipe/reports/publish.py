@@ -46,30 +46,36 @@ def _pp(x: float) -> str:
     return f"{100 * x:+.1f}"
 
 
-def _position(row, better: str, worse: str, level: str) -> str:
-    """``below the full B3 (-17.3 pp [-28.2, -6.8])`` from a comparisons.csv row."""
-    interval = f"{_pp(row['diff'])} pp [{_pp(row.ci_low)}, {_pp(row.ci_high)}]"
-    if not row.resolved:
-        return f"{level} {interval}"
-    return f"{better if row['diff'] > 0 else worse} {interval}"
+def _difference(row, a: str, b: str) -> str:
+    """``B2 − B3 −17.3 pp [−28.2, −6.8], resolved`` from the comparisons.csv row of ``a - b``."""
+    state = "resolved" if row.resolved else "not resolved"
+    return f"{a} − {b} {_pp(row['diff'])} pp [{_pp(row.ci_low)}, {_pp(row.ci_high)}], {state}"
 
 
 def verdict(task: str, comparisons: pd.DataFrame) -> str:
-    """One sentence on the paper's claim (condensed B2 ≈ full B3 > random B1) for ``task``."""
+    """One sentence on the paper's claim (condensed B2 ≈ full B3 > random B1) for ``task``.
+
+    Only resolved differences (intervals that exclude 0) count as evidence either way; an interval
+    containing 0 is reported as not resolved, never as "level".
+    """
     rows = comparisons[comparisons["task"] == task].set_index(["dataset_a", "dataset_b"])
     if ("B2", "B3") not in rows.index or ("B2", "B1") not in rows.index:
         return f"**{task}**: B1, B2 and B3 were not all trained; no verdict."
     full, rand = rows.loc[("B2", "B3")], rows.loc[("B2", "B1")]
-    as_good = not (full.resolved and full["diff"] < 0)
-    better = bool(rand.resolved and rand["diff"] > 0)
-    claim = {(True, True): "the paper's claim (condensed ≈ full > random) holds",
-             (True, False): "level with full, as the paper says, but not better than random",
-             (False, True): "better than random but below full, against the paper's claim",
-             (False, False): "the paper's claim (condensed ≈ full > random) is not reproduced"}[as_good, better]
-    return (f"**{task}**: the TSD-condensed B2 is "
-            f"{_position(full, 'above the full B3', 'below the full B3', 'level with the full B3')} and "
-            f"{_position(rand, 'above the random B1', 'below the random B1', 'level with the random B1')}: "
-            f"{claim}.")
+    below_full = bool(full.resolved and full["diff"] < 0)
+    if rand.resolved and rand["diff"] < 0:
+        claim = ("the TSD-condensed set is worse than the random set of the same size: the paper's claim "
+                 "(condensed ≈ full > random) is not reproduced")
+    elif not (rand.resolved and rand["diff"] > 0):
+        claim = ("the TSD-condensed set is not shown better than the random set of the same size"
+                 + (" and is below the full set" if below_full else "")
+                 + ": the claim's \"better than random\" is not reproduced")
+    elif below_full:
+        claim = "the TSD-condensed set beats the random one but is below the full set: half the claim holds"
+    else:
+        claim = ("the TSD-condensed set beats the random one and is not resolved from the full set: the claim "
+                 "holds at this resolution")
+    return f"**{task}**: {_difference(full, 'B2', 'B3')}; {_difference(rand, 'B2', 'B1')}: {claim}."
 
 
 def glance_table(success: pd.DataFrame) -> list[str]:

@@ -219,10 +219,12 @@ def test_a_hub_dataset_id_is_fetched_by_what_its_metadata_names_and_read_like_a_
 
 
 def test_an_unreachable_hub_id_is_one_clear_error(tmp_path, monkeypatch):
+    import huggingface_hub.constants
+
     from helpers import hub_env
 
     hub_env(monkeypatch, tmp_path)
-    monkeypatch.setenv("HF_ENDPOINT", "http://127.0.0.1:9")  # nothing listens there
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)  # no network, at once
     monkeypatch.setenv("TSD_RECORDINGS", str(tmp_path / "recordings"))
     with pytest.raises(ValueError, match="no/such: no such file or folder, and fetching it as a Hugging Face Hub"):
         read_trajectories("no/such", position=POSITION)

@@ -39,13 +39,14 @@ def make_config(path: Path | None, overrides: dict) -> TSDConfig:
     return from_mapping(TSDConfig, values, what="TSD")
 
 
-def read_input(args: argparse.Namespace):
-    """The input's trajectories (:class:`tsdcore.recordings.Trajectories`) by the reader options."""
+def read_input(args: argparse.Namespace, path: Path):
+    """The trajectories (:class:`tsdcore.recordings.Trajectories`) at ``path`` by the reader options
+    (orientations only where the verb has the options for them)."""
     from tsdcore.recordings import read_trajectories
 
-    return read_trajectories(args.input, position=args.position, quaternion=args.quaternion,
-                             orientation=args.orientation, episode_column=args.episode_column, fps=args.fps,
-                             default_hz=args.hz)
+    return read_trajectories(path, position=args.position, quaternion=getattr(args, "quaternion", None),
+                             orientation=getattr(args, "orientation", False), episode_column=args.episode_column,
+                             fps=args.fps, default_hz=args.hz)
 
 
 def detect_file(args: argparse.Namespace) -> tuple:
@@ -54,7 +55,7 @@ def detect_file(args: argparse.Namespace) -> tuple:
     from tsdcore.settings import parse_assignments
 
     config = make_config(args.config, parse_assignments(args.set))
-    recording = read_input(args)
+    recording = read_input(args, args.input)
     per_arm = {arm: detect(positions, hz=recording.hz, orientations=recording.orientations.get(arm), config=config)
                for arm, positions in recording.positions.items()}
     return recording, per_arm
@@ -112,8 +113,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 
     names, _, _, attrs = read_masks(args.saliency)
     hz = float(attrs["hz"])
-    args.input, args.orientation, args.quaternion = args.demos, False, None
-    recording = read_input(args)
+    recording = read_input(args, args.demos)
     if recording.names != names:
         raise ValueError(f"{args.demos}: its episodes are not those of {args.saliency} "
                          f"({len(recording.names)} against {len(names)})")

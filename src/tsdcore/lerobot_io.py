@@ -179,6 +179,19 @@ def _column(table, name: str, path: Path) -> np.ndarray:
     return np.asarray(column.to_numpy(zero_copy_only=False))
 
 
+def read_tasks(root: str | Path) -> list[str]:
+    """The task texts of a dataset in ``task_index`` order (``[""]`` if it has no tasks file)."""
+    path = Path(root) / "meta" / "tasks.parquet"
+    if not path.is_file():
+        return [""]
+    import pandas as pd
+
+    table = pd.read_parquet(path)
+    if "task_index" not in table.columns:
+        raise _fail(path, "no column 'task_index'")
+    return [str(t) for t in table.sort_values("task_index").index]
+
+
 def read_episodes_table(root: str | Path) -> list[dict]:
     """One dict per episode (the episodes metadata, without its ``stats/`` columns), by index."""
     root = Path(root)
@@ -268,15 +281,14 @@ def _feature_spec(array: np.ndarray) -> dict:
 
 
 def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]], fps: float, *,
-                  task: str = "", robot_type: str | None = None, tasks: Sequence[str] | None = None,
+                  tasks: Sequence[str] = ("",), robot_type: str | None = None,
                   episode_metadata: Sequence[Mapping] | None = None,
                   videos: Mapping[str, tuple[dict, Sequence[VideoRef]]] | None = None,
                   video_source: str | Path | None = None, video_path: str = VIDEO_PATH) -> None:
     """A LeRobot v3.0 dataset of numeric features, all episodes in one data file.
 
     ``episodes``: per episode {feature name: (T, ...) array}, the same features in every one; a
-    ``task_index`` array, if given, indexes ``tasks`` (default: one task, ``task``, for every
-    frame). ``episode_metadata``: extra columns of each episode's metadata row (e.g. its source
+    ``task_index`` array, if given, indexes ``tasks`` (default: task 0 for every frame). ``episode_metadata``: extra columns of each episode's metadata row (e.g. its source
     episode and frame range). ``videos``: {camera key: (its feature spec, one :class:`VideoRef`
     per episode)}; the referenced files are taken from the dataset at ``video_source`` (same
     relative paths, ``video_path``) and linked or copied, never re-encoded.
@@ -296,7 +308,7 @@ def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]]
     if not episodes:
         raise ValueError(f"{root}: no episodes to write")
     names = [k for k in episodes[0] if k != "task_index"]
-    tasks = list(tasks) if tasks is not None else [task]
+    tasks = list(tasks)
     lengths = [len(next(iter(ep.values()))) for ep in episodes]
     for i, ep in enumerate(episodes):
         if [k for k in ep if k != "task_index"] != names:
@@ -405,7 +417,7 @@ def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
         episode = {f"observation.{key}": np.asarray(value) for key, value in sorted(demo.obs.items())}
         episode["action"] = np.asarray(demo.actions)
         episodes.append(episode)
-    write_lerobot(root, episodes, fps, task=str(env_args.get("env_name", "")))
+    write_lerobot(root, episodes, fps, tasks=[str(env_args.get("env_name", ""))])
 
 
 def fetch_from_hub(repo_id: str, dest: str | Path, *, revision: str = "main", endpoint: str | None = None,

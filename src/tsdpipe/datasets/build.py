@@ -115,17 +115,25 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
     if saliency_file is None:
         return names, lengths_all, [np.zeros(n, dtype=bool) for n in lengths_all], \
             [np.zeros(n, dtype=bool) for n in lengths_all], source_sha, ""
+    precise_all, agile_all = masks_of_source(saliency_file, demo_file, "demo file", source_sha, names)
+    return names, lengths_all, precise_all, agile_all, source_sha, integrity.digest(saliency_file)
+
+
+def masks_of_source(saliency_file: str | Path, source: str | Path, what: str, source_sha: str,
+                    names: Sequence[str]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Precise and agile masks of a saliency file that must have been computed from ``source``
+    (a ``what``: demo file, recording), whose sha256 and demo or episode names it must record."""
     from tsdcore.saliency_file import read_masks
 
-    mask_names, precise_all, agile_all, attrs = read_masks(saliency_file)
+    mask_names, precise, agile, attrs = read_masks(saliency_file)
     if attrs.get("source_sha256") != source_sha:
         raise ValueError(
-            f"{saliency_file} was computed from a different demo file than {demo_file} "
-            f"(source sha256 {attrs.get('source_sha256', '?')[:12]} != {source_sha[:12]}); rerun TSD"
+            f"{saliency_file} was computed from a different {what} than {source} "
+            f"(source sha256 {str(attrs.get('source_sha256', '?'))[:12]} != {source_sha[:12]}); rerun TSD"
         )
-    if mask_names != names:
-        raise ValueError(f"{saliency_file}: demo names differ from {demo_file}")
-    return names, lengths_all, precise_all, agile_all, source_sha, integrity.digest(saliency_file)
+    if mask_names != list(names):
+        raise ValueError(f"{saliency_file}: its demo names differ from those of {source}")
+    return precise, agile
 
 
 def build(demo_file: str | Path, saliency_file: str | Path | None, name: str, out: str | Path,

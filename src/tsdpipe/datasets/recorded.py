@@ -35,14 +35,9 @@ def read_recording_masks(recording: Path, saliency: Path | None, episodes: lerob
     if saliency is None:
         return lengths, [np.zeros(n, bool) for n in lengths], [np.zeros(n, bool) for n in lengths], ""
     from tsdcore import integrity
-    from tsdcore.saliency_file import read_masks
+    from tsdpipe.datasets.build import masks_of_source
 
-    names, precise, agile, attrs = read_masks(saliency)
-    if attrs.get("source_sha256") != episodes.source_sha256:
-        raise ValueError(f"{saliency} was computed from a different recording than {recording} (source sha256 "
-                         f"{str(attrs.get('source_sha256', '?'))[:12]} != {episodes.source_sha256[:12]}); rerun TSD")
-    if names != episodes.names:
-        raise ValueError(f"{saliency}: its episodes differ from those of {recording}")
+    precise, agile = masks_of_source(saliency, recording, "recording", episodes.source_sha256, episodes.names)
     return lengths, precise, agile, integrity.digest(saliency)
 
 
@@ -81,7 +76,7 @@ def build(recording: str | Path, saliency: str | Path | None, name: str, out: st
     if not new_episodes:
         raise ValueError(f"{out}: no segment of at least datasets.min_segment_frames={params.min_segment_frames} "
                          "frames is kept")
-    tasks = _tasks(recording)
+    tasks = lerobot_io.read_tasks(recording)
     lerobot_io.write_lerobot(out, new_episodes, episodes.fps, tasks=tasks, robot_type=info.get("robot_type"),
                              episode_metadata=metadata,
                              videos={key: (info["features"][key], refs[key]) for key in cameras},
@@ -92,17 +87,6 @@ def build(recording: str | Path, saliency: str | Path | None, name: str, out: st
             "segments": len(new_episodes), "frames": int(sum(m["source_to_frame"] - m["source_from_frame"]
                                                              for m in metadata)),
             "dropped_segments": dropped, "source_sha256": episodes.source_sha256, "saliency_sha256": saliency_sha}
-
-
-def _tasks(recording: Path) -> list[str]:
-    """The recording's task texts in task_index order ([""] if it lists none)."""
-    path = recording / "meta" / "tasks.parquet"
-    if not path.is_file():
-        return [""]
-    import pandas as pd
-
-    table = pd.read_parquet(path)
-    return [str(t) for t in table.sort_values("task_index").index]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -108,20 +108,26 @@ def provenance(manifest: dict | None, success: pd.DataFrame) -> str:
             "over training seeds with its 95% Wilson interval.*")
 
 
-def blocks(results: Path, figure_link: str) -> dict[str, str]:
-    """The Markdown of every block, from ``results/tables`` and ``results/manifest.json``."""
+def read_run(results: Path) -> dict:
+    """The tables a run's blocks are made of, from ``results/tables`` and ``results/manifest.json``."""
     tables = results / "tables"
-    frames, success = pd.read_csv(tables / "frames.csv"), pd.read_csv(tables / "success.csv")
-    comparisons = pd.read_csv(tables / "comparisons.csv")
-    failures = read_failure_table(tables / "failures.csv")
-    failure_comparisons = pd.read_csv(tables / "failure_comparisons.csv")
     manifest_path = results / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else None
-    note = provenance(manifest, success)
+    return {"frames": pd.read_csv(tables / "frames.csv"), "success": pd.read_csv(tables / "success.csv"),
+            "comparisons": pd.read_csv(tables / "comparisons.csv"),
+            "failures": read_failure_table(tables / "failures.csv"),
+            "failure_comparisons": pd.read_csv(tables / "failure_comparisons.csv"),
+            "manifest": json.loads(manifest_path.read_text()) if manifest_path.exists() else None}
+
+
+def blocks(run: dict, figure_link: str) -> dict[str, str]:
+    """The Markdown of every block from a run's tables (:func:`read_run`); figures linked from
+    ``figure_link``."""
+    success, comparisons = run["success"], run["comparisons"]
+    note = provenance(run["manifest"], success)
     glance = [note, "", *glance_table(success), ""]
     glance += [f"- {verdict(task, comparisons)}" for task in sorted(success["task"].unique())]
     glance += ["", f"![paired differences of success]({figure_link}/{FIGURES['glance']})"]
-    summary = summary_markdown(frames, success, comparisons, failures, failure_comparisons)
+    summary = summary_markdown(run["frames"], success, comparisons, run["failures"], run["failure_comparisons"])
     summary = re.sub(r"^# Summary\n\n", "", summary).replace("\n## ", "\n#### ")
     details = [note, "", summary.strip(), "", f"![how episodes failed]({figure_link}/{FIGURES['details']})"]
     return {"glance": "\n".join(glance) + "\n", "details": "\n".join(details) + "\n"}
@@ -145,10 +151,11 @@ def publish(results: Path, figures: Path, documents: list[Path], figure_dir: Pat
 
     Every document is checked before any is written, so a bad one leaves all of them as they were.
     """
+    run = read_run(results)
     filled = {}
     for document in documents:
         link = Path(os.path.relpath(figure_dir, document.parent)).as_posix()
-        filled[document] = fill(document.read_text(), blocks(results, link), str(document))
+        filled[document] = fill(document.read_text(), blocks(run, link), str(document))
     missing = [figures / name for name in FIGURES.values() if not (figures / name).is_file()]
     if missing:
         raise ValueError(f"figure(s) missing: {', '.join(map(str, missing))} (run the result_figures rule)")

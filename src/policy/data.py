@@ -7,6 +7,11 @@ Windows may start up to ``pad_before = n_obs_steps - 1`` steps before an episode
 last frame (diffusion_policy's SequenceSampler). An episode too short for even one such window
 still yields one window (start ``-pad_before``, padded at the end) and is counted in
 ``n_short_episodes``.
+
+An episode stored with ``train_anchors`` (a condensed dataset kept as whole demos) keeps only
+the windows whose anchor, their last observation (``start + pad_before``), is an anchor frame;
+the others serve as context and action targets only. Those without any such window are counted
+in ``n_unanchored_episodes``.
 """
 
 from __future__ import annotations
@@ -53,7 +58,7 @@ class SequenceDataset:
         self.env_args = robomimic_io.read_env_args(path)
         wanted = set(demo_names) if demo_names is not None else None
 
-        obs_parts, act_parts, lengths, names = [], [], [], []
+        obs_parts, act_parts, lengths, names, anchors = [], [], [], [], []
         self.key_dims: dict[str, int] = {}
         self.n_empty_episodes = 0
         for name, demo in robomimic_io.iter_demos(path):
@@ -77,6 +82,7 @@ class SequenceDataset:
             act_parts.append(np.asarray(demo.actions, dtype=np.float32).reshape(demo.num_samples, -1))
             lengths.append(demo.num_samples)
             names.append(name)
+            anchors.append(demo.train_anchors)
         if not lengths:
             raise ValueError(f"{self.path}: no non-empty demos to train on")
         self.demo_names = names
@@ -84,7 +90,7 @@ class SequenceDataset:
         self.actions = np.concatenate(act_parts, axis=0)
         self.episode_lengths = np.asarray(lengths, dtype=np.int64)
         self.episode_starts = np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]).astype(np.int64)
-        self.windows, self.n_short_episodes = self._make_windows()
+        self.windows, self.n_short_episodes, self.n_unanchored_episodes = self._make_windows(anchors)
         self._torch_cache: dict = {}
 
     # ------------------------------------------------------------------ windows
@@ -107,17 +113,24 @@ class SequenceDataset:
     def __len__(self) -> int:
         return int(len(self.windows))
 
-    def _make_windows(self) -> tuple[np.ndarray, int]:
-        rows, short = [], 0
-        for start, length in zip(self.episode_starts, self.episode_lengths):
+    def _make_windows(self, anchors: Sequence[np.ndarray | None]) -> tuple[np.ndarray, int, int]:
+        rows, short, unanchored = [], 0, 0
+        for start, length, anchor in zip(self.episode_starts, self.episode_lengths, anchors):
             first = -self.pad_before
             last = int(length) - self.horizon + self.pad_after
             if last < first:
                 short += 1
                 last = first
             s = np.arange(first, last + 1, dtype=np.int64)
+            if anchor is not None:
+                s = s[anchor[np.minimum(s + self.pad_before, int(length) - 1)]]
+                if not len(s):
+                    unanchored += 1
+                    continue
             rows.append(np.stack([np.full_like(s, start), np.full_like(s, length), s], axis=1))
-        return np.concatenate(rows, axis=0), short
+        if not rows:
+            raise ValueError(f"{self.path}: no training window is anchored at a train_anchors frame")
+        return np.concatenate(rows, axis=0), short, unanchored
 
     def frame_indices(self, window_ids: np.ndarray) -> np.ndarray:
         """(B, horizon) global frame indices of windows, edges repeated."""
@@ -164,6 +177,7 @@ class SequenceDataset:
             "frames": int(len(self.obs)),
             "windows": int(len(self.windows)),
             "short_episodes": int(self.n_short_episodes),
+            "unanchored_episodes": int(self.n_unanchored_episodes),
             "empty_episodes": int(self.n_empty_episodes),
             "obs_keys": self.obs_keys,
             "obs_dim": self.obs_dim,

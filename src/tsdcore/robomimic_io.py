@@ -48,6 +48,9 @@ class Demo:
     model_file : MJCF XML of the scene the demo was recorded in (recorded demos name robosuite's
         assets relative to the robosuite package: ``sim.model_xml``).
     attrs : extra per-demo HDF5 attributes (provenance: source demo, frame range, ...).
+    train_anchors : (T,) bool array or None. Where given (``data/<demo>/train_anchors``), only
+        these frames may anchor a training window (be its last observation): a condensed dataset
+        stored as whole demos (``datasets.layout: whole_demos``). None: every frame may.
     """
 
     actions: np.ndarray
@@ -58,6 +61,7 @@ class Demo:
     dones: np.ndarray
     model_file: str = ""
     attrs: dict = field(default_factory=dict)
+    train_anchors: np.ndarray | None = None
 
     @property
     def num_samples(self) -> int:
@@ -137,6 +141,7 @@ def read_demo(f: h5py.File, name: str, obs_keys: Sequence[str] | None = None) ->
         dones=g["dones"][()],
         model_file=str(g.attrs.get("model_file", "")),
         attrs=attrs,
+        train_anchors=g["train_anchors"][()].astype(bool) if "train_anchors" in g else None,
     )
 
 
@@ -166,6 +171,11 @@ def _write_demo(group: h5py.Group, demo: Demo) -> None:
     group.create_dataset("states", data=np.asarray(demo.states, dtype=np.float64))
     group.create_dataset("rewards", data=np.asarray(demo.rewards, dtype=np.float64))
     group.create_dataset("dones", data=np.asarray(demo.dones, dtype=np.int64))
+    if demo.train_anchors is not None:
+        anchors = np.asarray(demo.train_anchors, dtype=bool)
+        if anchors.shape != (demo.num_samples,):
+            raise ValueError(f"{group.name}: train_anchors has shape {anchors.shape}, expected ({demo.num_samples},)")
+        group.create_dataset("train_anchors", data=anchors)
     for sub, values in (("obs", demo.obs), ("next_obs", demo.next_obs)):
         g = group.create_group(sub)
         for key, value in values.items():

@@ -154,6 +154,17 @@ properties:
         type: string
         enum: [random_chunks, salient_and_ends, salient_and_start, salient]
         default: random_chunks
+      layout:
+        description: >
+          How condensed (2) and random (1) datasets store their kept frames. segments: every kept
+          run of frames is its own demo, so a training window's observations and actions stop at
+          the run's ends (padded there). whole_demos: every source demo with a kept frame is stored
+          whole, and only its kept frames may anchor a training window (be its last observation),
+          so the windows are B3's windows anchored at the kept frames and their action sequences
+          run on through dropped frames. The frame counts are the kept frames either way.
+        type: string
+        enum: [segments, whole_demos]
+        default: segments
       expansion:
         description: >
           Budget of the expansion datasets (A3_expand_salient, A3_expand_full). The held-out demos

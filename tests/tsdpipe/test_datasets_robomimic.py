@@ -47,3 +47,46 @@ def test_segments_load_in_robomimic_sequence_dataset(tmp_path):
     np.testing.assert_array_equal(seg.next_obs["object"], source.next_obs["object"][20:28])
     assert seg.dones[-1] == 1 and seg.dones[:-1].sum() == 0
     assert set(rio.read_mask(out, "valid")) <= set(rio.read_mask(out, "train"))
+
+
+def test_whole_demos_layout_keeps_every_frame_and_anchors_windows_at_the_kept_ones(tmp_path):
+    from policy.data import SequenceDataset
+
+    demo_file = tmp_path / "demos.hdf5"
+    demos = [make_demo(n, seed=n) for n in (30, 25, 40)]
+    rio.write_demos(demo_file, demos, {"env_name": "Lift", "type": 1, "env_kwargs": {}})
+    keep = [np.zeros(30, bool), np.zeros(25, bool), np.ones(40, bool)]
+    keep[0][3:12] = True
+    keep[0][20:28] = True  # demo_1 keeps nothing: left out
+    names = ["demo_0", "demo_1", "demo_2"]
+    segments_row = ds.write_dataset(demo_file, names, keep, tmp_path / "segments.hdf5",
+                                    params=ds.BuildParams(), file_attrs={})
+    out = tmp_path / "whole.hdf5"
+    row = ds.write_dataset(demo_file, names, keep, out, params=ds.BuildParams(layout="whole_demos"), file_attrs={})
+    # the same frame-count row as the segments layout: the kept frames, in as many runs
+    assert row == segments_row == {"demos": 2, "starts_kept": 1, "segments": 3, "frames": 9 + 8 + 40,
+                                   "dropped_segments": 0}
+    with rio.open_file(out) as f:
+        whole, full = rio.read_demo(f, "demo_0"), rio.read_demo(f, "demo_1")
+    np.testing.assert_array_equal(whole.actions, demos[0].actions)
+    np.testing.assert_array_equal(whole.train_anchors, keep[0])
+    assert full.train_anchors is None  # kept whole: no anchors written, as in a full dataset
+    assert rio.total_samples(out) == 30 + 40
+
+    keys, horizon, n_obs, n_act = ["robot0_eef_pos", "object"], 8, 2, 4
+    anchored = SequenceDataset(out, keys, horizon, n_obs, n_act)
+    every = SequenceDataset(tmp_path / "demos.hdf5", keys, horizon, n_obs, n_act, demo_names=["demo_0", "demo_2"])
+    # the windows are the full demos' windows whose last observation is a kept frame
+    anchor_of = every.windows[:, 2] + every.pad_before
+    first_episode = every.windows[:, 0] == 0
+    expected = every.windows[~first_episode | keep[0][np.minimum(anchor_of, 29)]]
+    np.testing.assert_array_equal(anchored.windows, expected)
+    got = anchored.get(np.arange(len(anchored)))
+    window = int(np.flatnonzero(anchored.windows[:, 2] + anchored.pad_before == 11)[0])
+    # a window anchored at the last kept frame of a run reads on through the dropped frames
+    np.testing.assert_array_equal(got["action"][window], demos[0].actions[10:18].astype(np.float32))
+    assert anchored.n_unanchored_episodes == 0 and anchored.summary()["frames"] == 70
+
+    with pytest.raises(ValueError, match="datasets.layout must be one of"):
+        ds.write_dataset(demo_file, names, keep, tmp_path / "bad.hdf5", params=ds.BuildParams(layout="pieces"),
+                         file_attrs={})

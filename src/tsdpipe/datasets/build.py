@@ -5,12 +5,16 @@ Dataset names and what each keeps: :mod:`tsdpipe.datasets.registry`; settings: :
 
 Which frames a dataset keeps: :mod:`tsdpipe.datasets.selection`.
 
-Every kept contiguous run of frames (a *segment*) becomes its own demo, named contiguously
-``demo_0 ... demo_{N-1}``, with attrs ``source_demo``, ``source_start`` and ``source_end``
-(half-open frame range). Segments shorter than ``min_segment_frames`` are dropped and counted:
-a policy window over a 1-3 frame fragment is almost all padding. ``mask/train`` holds every
-segment; ``mask/valid`` the segments of a seeded ``valid_fraction`` of source demos (a
-monitoring subset: the paper trains on the whole set and its frame counts include everything).
+How the kept frames are stored (``layout``). ``segments`` (default): every kept contiguous run
+of frames (a *segment*) becomes its own demo, named contiguously ``demo_0 ... demo_{N-1}``, with
+attrs ``source_demo``, ``source_start`` and ``source_end`` (half-open frame range).
+``whole_demos``: every source demo with a kept frame is stored whole (``source_start`` 0), with
+its kept frames as ``train_anchors``, the only frames a training window may be anchored at
+(:class:`policy.data.SequenceDataset`). Either way runs shorter than ``min_segment_frames`` are
+dropped and counted (a policy window over a 1-3 frame fragment is almost all padding), and the
+frame count is that of the kept frames. ``mask/train`` holds every demo of the file;
+``mask/valid`` those of a seeded ``valid_fraction`` of source demos (a monitoring subset: the
+paper trains on the whole set and its frame counts include everything).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from tsdcore import integrity, robomimic_io
-from tsdpipe.datasets.registry import DATASETS, SLICED_DATASETS, BuildParams, dataset_spec, settings_from_args, sort_by_dataset
+from tsdpipe.datasets.registry import DATASETS, LAYOUTS, SLICED_DATASETS, BuildParams, dataset_spec, settings_from_args, sort_by_dataset
 from tsdpipe.datasets.selection import kept_masks, segments, subset_indices
 
 
@@ -41,9 +45,12 @@ def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> r
     )
 
 
-def kept_segments(demo_file: str | Path, names: Sequence[str],
-                  keep: Sequence[np.ndarray]) -> tuple[list[robomimic_io.Demo], list[str]]:
-    """The kept runs of the named source demos as segment demos, and each one's source name."""
+def kept_segments(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray],
+                  layout: str = "segments") -> tuple[list[robomimic_io.Demo], list[str]]:
+    """The kept frames of the named source demos as demos of a dataset file (see ``layout`` in
+    the module docstring), and each one's source name."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"datasets.layout must be one of {LAYOUTS}, got {layout!r}")
     segments_out: list[robomimic_io.Demo] = []
     sources: list[str] = []
     with robomimic_io.open_file(demo_file) as f:
@@ -54,6 +61,13 @@ def kept_segments(demo_file: str | Path, names: Sequence[str],
             demo = robomimic_io.read_demo(f, name)
             if len(mask) != demo.num_samples:
                 raise ValueError(f"{demo_file}: {name} has {demo.num_samples} samples but its mask {len(mask)}")
+            if layout == "whole_demos":
+                whole = _slice_demo(demo, 0, demo.num_samples, name)
+                if not np.all(mask):  # a demo kept whole needs no anchors (full datasets stay as they are)
+                    whole.train_anchors = np.asarray(mask, dtype=bool)
+                segments_out.append(whole)
+                sources.append(name)
+                continue
             for start, end in runs:
                 segments_out.append(_slice_demo(demo, start, end, name))
                 sources.append(name)
@@ -67,7 +81,7 @@ def write_dataset(demo_file: str | Path, names: Sequence[str], keep: Sequence[np
     ``dropped`` is the number of short runs already removed from ``keep`` (reported in the row).
     Returns the frame-count row: source demos, segments, frames, dropped short segments.
     """
-    segments_out, sources = kept_segments(demo_file, names, keep)
+    segments_out, sources = kept_segments(demo_file, names, keep, params.layout)
     return write_segments(out, segments_out, sources, robomimic_io.read_env_args(demo_file), params=params,
                           file_attrs=file_attrs, dropped=dropped)
 
@@ -89,12 +103,15 @@ def write_segments(out: str | Path, segments_out: Sequence[robomimic_io.Demo], s
     seg_names = [f"demo_{i}" for i in range(len(segments_out))]
     masks = {"train": seg_names, "valid": [n for n, s in zip(seg_names, sources) if s in valid_sources]}
     robomimic_io.write_demos(out, segments_out, env_args, masks=masks, file_attrs=file_attrs)
-    starts = {src for src, seg in zip(sources, segments_out) if int(seg.attrs.get("source_start", 0)) == 0}
+    kept = [np.ones(d.num_samples, dtype=bool) if d.train_anchors is None else d.train_anchors
+            for d in segments_out]
+    starts = {src for src, seg, k in zip(sources, segments_out, kept)
+              if int(seg.attrs.get("source_start", 0)) == 0 and k[0]}
     return {
         "demos": len(unique_sources),
         "starts_kept": len(starts),
-        "segments": len(segments_out),
-        "frames": int(sum(d.num_samples for d in segments_out)),
+        "segments": int(sum(len(segments(k)) for k in kept)),
+        "frames": int(sum(int(k.sum()) for k in kept)),
         "dropped_segments": dropped,
     }
 

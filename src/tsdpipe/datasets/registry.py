@@ -150,6 +150,10 @@ class BuildParams:
     transitional : str
         How a condensed dataset's transitional frames are chosen, one of
         :data:`TRANSITIONAL_RULES` (:func:`tsdpipe.datasets.selection.condense`).
+    layout : str
+        How a condensed or random dataset stores its kept frames, one of :data:`LAYOUTS`:
+        ``segments`` (every kept run its own demo) or ``whole_demos`` (every source demo with a
+        kept frame whole, its kept frames marked as the only training-window anchors).
     """
 
     a_fraction: float = 0.5
@@ -160,6 +164,7 @@ class BuildParams:
     valid_fraction: float = 0.1
     seed: int = 0
     transitional: str = "random_chunks"
+    layout: str = "segments"
 
 
 @dataclass(frozen=True)
@@ -189,6 +194,8 @@ def settings_schema(cls: type) -> dict:
 
 # How the transitional frames of condensed datasets are chosen (``tsdpipe.datasets.selection.condense``).
 TRANSITIONAL_RULES = tuple(datasets_schema()["properties"]["transitional"]["enum"])
+# How condensed and random datasets store their kept frames (``tsdpipe.datasets.build``).
+LAYOUTS = tuple(datasets_schema()["properties"]["layout"]["enum"])
 
 
 def settings_from_mapping(cls: type, values: Mapping[str, Any] | None, *, what: str):

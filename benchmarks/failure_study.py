@@ -17,9 +17,10 @@ Printed, and written to ``--out``:
 - ``failure_study_seed<eval seed>.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
-are reused on a rerun. A B3 inside a pipeline results folder (``<results>/<task>/datasets/B3.hdf5``)
-lends the study that folder's B3 trainings wherever their recorded configuration equals the
-variant's.
+are reused on a rerun. A dataset inside a pipeline results folder
+(``<results>/<task>/datasets/<NAME>.hdf5``) lends the study that folder's trainings of it wherever
+their recorded configuration equals the variant's. ``--pairs`` compares other pairs than every
+variant with ``--reference``.
 
     python benchmarks/failure_study.py --task can --data results/can/datasets/B3.hdf5 \\
         --variants baseline,ddim20 --seeds 0,1,2 --episodes 50
@@ -86,8 +87,8 @@ def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
 
     cfg = training_config(task, variant, seed)
     data = variant.data.absolute()  # not resolve(): a cached result is a link into the cache
-    if data.name == "B3.hdf5" and data.parent.name == "datasets":
-        candidate = data.parents[1] / "policies" / "B3" / f"seed{seed}" / "policy.pt"
+    if data.parent.name == "datasets":
+        candidate = data.parents[1] / "policies" / data.stem / f"seed{seed}" / "policy.pt"
         if candidate.is_file() and _same_training(load_policy(candidate, "cpu")[1]["config"], cfg.to_dict()):
             return candidate
     key = "+".join(f"{k}={v}" for k, v in sorted(variant.policy.items())) or "recipe"
@@ -125,6 +126,8 @@ def main(argv=None) -> int:
     parser.add_argument("--data-variant", action="append", default=[], metavar="NAME=PATH",
                         help="a variant trained on another B3 (other demos), with the recipe unchanged")
     parser.add_argument("--reference", default="baseline", help="the variant every other one is compared with")
+    parser.add_argument("--pairs", default="", metavar="A:B,...",
+                        help="compare these pairs of variants (A minus B) instead of each with --reference")
     parser.add_argument("--work", default=str(REPO / ".cache" / "failure_study"))
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     args = parser.parse_args(argv)
@@ -155,6 +158,11 @@ def main(argv=None) -> int:
     table = failure_table(episodes)
     names = [v.name for v in variants]
     pairs = [(n, args.reference) for n in names if n != args.reference] if args.reference in names else []
+    if args.pairs:
+        pairs = [tuple(pair.split(":", 1)) for pair in args.pairs.split(",")]
+        unknown = sorted({n for pair in pairs for n in pair} - set(names))
+        if unknown or any(len(pair) != 2 for pair in pairs):
+            parser.error(f"--pairs {args.pairs!r}: expected A:B pairs of variants ({', '.join(names)})")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"failure_study_seed{args.eval_seed}"

@@ -1,6 +1,7 @@
 # One command for the main job, one for the tests; both set up .venv first if needed.
 #   make all      snakemake -j2 all on config.yaml      (CONFIG=..., JOBS=... to change)
-#   make test     the test suite on 2 workers            (PYTEST_ARGS=..., TEST_WORKERS=...)
+#   make test     the test suite on 2 workers            (PYTEST_ARGS=..., TEST_WORKERS=...; sets up
+#                 .venv-lerobot, LeRobot's loader, first)
 #   make smoke    the whole pipeline on configs/smoke.yaml
 #   make slurm-test  the smoke run through profiles/slurm on a local SLURM cluster (root, Debian)
 #   make lint     snakemake --lint and snakefmt --check;  make report: the smoke run's HTML report
@@ -8,6 +9,8 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
+LEROBOT_VENV := .venv-lerobot
+LEROBOT_STAMP := $(LEROBOT_VENV)/.installed
 CONFIG ?= config.yaml
 JOBS ?= 2
 PYTEST_ARGS ?=
@@ -38,8 +41,15 @@ all: venv
 smoke: venv
 	snakemake -j$(JOBS) all --configfile configs/smoke.yaml $(SNAKEMAKE_ARGS)
 
-test: venv
-	python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
+# LeRobot's own dataset loader, for the compatibility test of condensed recordings (PyPI needed the
+# first time; tests/tsdpipe/test_recorded_datasets.py builds it the same way if it is missing).
+$(LEROBOT_STAMP): tests/lerobot_compat/requirements.lock
+	$(PYTHON) -m venv --clear $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r $<
+	@sha256sum $< | cut -d' ' -f1 | tr -d '\n' > $@
+
+test: venv $(LEROBOT_STAMP)
+	python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 # Starts SLURM daemons on 127.0.0.1 (installing them with apt if missing), stops them at the end.
 slurm-test: venv

@@ -14,6 +14,19 @@ from helpers import SMOKE_CONFIG, deterministic_outputs, run_snakemake
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+def pytest_collection_modifyitems(config, items):
+    """Modules with slow tests run first (collection order otherwise kept).
+
+    ``make test`` sends whole modules to its workers in collection order (``--dist loadfile
+    --no-loadscope-reorder``; xdist's own order puts the modules with most tests first, and so
+    the few long Snakemake modules last); the long Snakemake and robosuite modules first leave
+    the many short ones to fill the end, so that no worker idles while the other finishes a long
+    module.
+    """
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)
+
+
 @pytest.fixture(autouse=True)
 def _own_output_cache(tmp_path_factory, monkeypatch):
     """Snakemake runs of a test that names no cache get an empty one of their own.

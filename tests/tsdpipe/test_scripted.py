@@ -1,6 +1,7 @@
 """Scripted demonstrator: success, Robomimic layout, determinism and bit-exact replay.
 
-Real robosuite; each implemented task generates 2 demos once per module (a few seconds each).
+Real robosuite; each implemented task generates 2 demos once per module (a few seconds each) and
+replays them.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from tsdpipe.demos.scripted import EXPERTS, generate_demos, replay_check
 SEED = 7
 TASKS = sorted(sim.TASKS)
 REQUIRED_OBS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+pytestmark = pytest.mark.slow  # robosuite generation and replay of every task's demos
 
 
 @pytest.fixture(scope="module", params=TASKS)
@@ -60,43 +62,22 @@ def test_layout(generated):
             np.testing.assert_array_equal(demo.next_obs[key][:-1], demo.obs[key][1:])
 
 
-def test_replay_reproduces_demo_and_ends_in_success(generated):
-    task, demos, _ = generated
-    env = sim.make_env(sim.env_args_for(task), seed=0)
-    try:
-        demo = demos[0]
-        sim.restore(env, demo.model_file, demo.states[0])
-        for t, action in enumerate(demo.actions):
-            np.testing.assert_array_equal(sim.sim_state(env), demo.states[t])
-            raw, _, _, _ = env.step(action)
-        np.testing.assert_array_equal(sim.low_dim_obs(raw)["robot0_eef_pos"], demo.next_obs["robot0_eef_pos"][-1])
-        assert sim.is_success(env)
-    finally:
-        env.close()
-
-
-def test_deterministic(generated):
-    task, demos, _ = generated
-    # the same (task, seed) again: its first demo must be the same bit for bit
-    again, stats = generate_demos(task, 1, SEED, progress=False)
-    assert stats["attempts"] == demos[0].attrs["attempt"] + 1
-    np.testing.assert_array_equal(again[0].actions, demos[0].actions)
-    np.testing.assert_array_equal(again[0].states, demos[0].states)
-    np.testing.assert_array_equal(again[0].obs["robot0_eef_pos"], demos[0].obs["robot0_eef_pos"])
-    assert again[0].model_file == demos[0].model_file
-
-
-def test_every_demo_passes_every_phase_in_order(generated):
-    # the failure taxonomy's predicates (tsdcore/phases.py) on the experts' own demos, replayed
+def test_replay_reproduces_each_demo_passes_every_phase_in_order_and_ends_in_success(generated):
+    # one replay per demo checks the recorded states bit for bit and the failure taxonomy's
+    # predicates (tsdcore/phases.py) on the experts' own demos
     task, demos, _ = generated
     env = sim.make_env(sim.env_args_for(task), seed=0)
     try:
         for demo in demos:
             sim.restore(env, demo.model_file, demo.states[0])
             tracker = phases.EpisodeTracker(task, env)
-            for action in demo.actions:
-                env.step(action)
+            for t, action in enumerate(demo.actions):
+                np.testing.assert_array_equal(sim.sim_state(env), demo.states[t])
+                raw, _, _, _ = env.step(action)
                 tracker.update(env)
+            np.testing.assert_array_equal(sim.low_dim_obs(raw)["robot0_eef_pos"],
+                                          demo.next_obs["robot0_eef_pos"][-1])
+            assert sim.is_success(env)
             outcome = tracker.outcome(sim.is_success(env))
             steps = [outcome["phase_steps"][name] for name in phases.phases_of(task)]
             assert outcome["phase"] == phases.phases_of(task)[-1], (task, outcome)
@@ -105,22 +86,30 @@ def test_every_demo_passes_every_phase_in_order(generated):
         env.close()
 
 
+# Regenerated in full, stats included; transport and tool_hang (the slowest experts) their first demo.
+FULL_RERUN = ("lift", "can", "square")
+
+
+def test_deterministic(generated):
+    task, demos, stats = generated
+    # the same (task, seed) again: its demos must be the same bit for bit
+    again, again_stats = generate_demos(task, len(demos) if task in FULL_RERUN else 1, SEED, progress=False)
+    if task in FULL_RERUN:
+        assert again_stats == stats
+    else:
+        assert again_stats["attempts"] == demos[0].attrs["attempt"] + 1
+    for x, y in zip(again, demos):
+        np.testing.assert_array_equal(x.actions, y.actions)
+        np.testing.assert_array_equal(x.states, y.states)
+        np.testing.assert_array_equal(x.obs["robot0_eef_pos"], y.obs["robot0_eef_pos"])
+        assert x.model_file == y.model_file
+
+
 def test_replay_on_fresh_env(generated):
     task, demos, _ = generated
     report = replay_check(demos, sim.env_args_for(task))
     assert report["replay_success_share"] == 1.0, report
     assert report["failures"] == [] and report["replayed"] == 2
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("task", ["lift", "can", "square"])  # transport, tool_hang: test_deterministic
-def test_deterministic_full_rerun(task):
-    a, sa = generate_demos(task, 2, SEED + 1, progress=False)
-    b, sb = generate_demos(task, 2, SEED + 1, progress=False)
-    assert sa == sb
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(x.actions, y.actions)
-        np.testing.assert_array_equal(x.states, y.states)
 
 
 def test_unknown_task():

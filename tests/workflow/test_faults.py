@@ -25,7 +25,7 @@ def _env(cache: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(smoke_first_run, tmp_path):
+def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(request, tmp_path):
     """SIGKILL to Snakemake and every job, during the first training; a plain rerun completes.
 
     The rerun needs no --unlock, resumes the killed training from its checkpoint, consumes no
@@ -59,7 +59,8 @@ def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(
     assert any("resuming from step" in log for log in logs), logs
     check_smoke_outputs(work, SMOKE_DATASETS)
     assert not list((work / "results").rglob("*.tmp")), "a partial file was left behind"
-    assert deterministic_outputs(work) == smoke_first_run["outputs"]
+    # asked for only now: this test's own runs need not wait for another worker to make it
+    assert deterministic_outputs(work) == request.getfixturevalue("smoke_first_run")["outputs"]
 
 
 def test_a_second_live_run_in_the_same_folder_is_refused(tmp_path):

@@ -13,7 +13,8 @@ frames dropped, with arms built from the run's own demos and TSD masks:
 Every arm is trained with the pipeline's recipe and ``--seeds`` training seeds and evaluated on
 the same ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed) by
 :mod:`benchmarks.failure_study`, which prints the failure classes and the paired differences
-(``--pairs``) and writes ``failure_study_seed<eval seed>*`` to ``--out``.
+(``--pairs``) and writes ``failure_study_seed<eval seed>*`` to ``--out``. Slices of the arms
+(``--arms``) may run at once in one ``--work``; a run with every arm then only reads their results.
 
     python benchmarks/construction_study.py --results results --task can --seeds 0,1,2
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -82,13 +84,14 @@ def build_arms(results: Path, task: str, work: Path) -> dict[str, Path]:
     paths = {name: source / "datasets" / f"{name}.hdf5" for name in ("B3", "B2", "B1")}
     work.mkdir(parents=True, exist_ok=True)
     for name in ("B2", "B1"):  # the rebuilt segments layout must equal the run's (same settings)
-        rebuilt = build(demos, saliency, name, work / f"{name}_check.hdf5", params)
+        check = work / f"{name}_check_{os.getpid()}.hdf5"  # slices of the study may run at once
+        rebuilt = build(demos, saliency, name, check, params)
         recorded = json.loads((source / "datasets" / f"{name}.json").read_text())
         if rebuilt["frames"] != recorded["frames"] or rebuilt["segments"] != recorded["segments"]:
             raise SystemExit(f"{name}: rebuilt with {params} it has {rebuilt['frames']} frames in "
                              f"{rebuilt['segments']} segments, the run's {recorded['frames']} in "
                              f"{recorded['segments']}: not the run's settings")
-        (work / f"{name}_check.hdf5").unlink()
+        check.unlink()
     rows = {}
     whole = dataclasses.replace(params, layout="whole_demos")
     for name in ("B2", "B1"):

@@ -42,7 +42,8 @@ smoke: venv
 	snakemake -j$(JOBS) all --configfile configs/smoke.yaml $(SNAKEMAKE_ARGS)
 
 # LeRobot's own dataset loader, for the compatibility test of condensed recordings (PyPI needed the
-# first time; tests/tsdpipe/test_recorded_datasets.py builds it the same way if it is missing).
+# first time; tests/tsdpipe/test_recorded_datasets.py runs this recipe where it is missing). The
+# stamp holds the lock's sha256, which the test compares.
 $(LEROBOT_STAMP): tests/lerobot_compat/requirements.lock
 	$(PYTHON) -m venv --clear $(LEROBOT_VENV)
 	$(LEROBOT_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r $<

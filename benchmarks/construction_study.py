@@ -49,9 +49,10 @@ def pipeline_params(results: Path):
 
 def cut_at(mask: np.ndarray) -> list[tuple[int, int]]:
     """Half-open ranges covering every frame of a demo, cut wherever ``mask`` changes value."""
-    edges = np.flatnonzero(np.diff(np.asarray(mask, dtype=np.int8))) + 1
-    bounds = [0, *edges.tolist(), len(mask)]
-    return list(zip(bounds[:-1], bounds[1:]))
+    from tsdpipe.datasets.selection import segments
+
+    mask = np.asarray(mask, dtype=bool)
+    return sorted(segments(mask) + segments(~mask))
 
 
 def build_cut_full(demo_file: Path, saliency: Path, out: Path, params) -> dict:

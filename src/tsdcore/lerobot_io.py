@@ -288,8 +288,9 @@ def write_lerobot(root: str | Path, episodes: Sequence[Mapping[str, np.ndarray]]
     """A LeRobot v3.0 dataset of numeric features, all episodes in one data file.
 
     ``episodes``: per episode {feature name: (T, ...) array}, the same features in every one; a
-    ``task_index`` array, if given, indexes ``tasks`` (default: task 0 for every frame). ``episode_metadata``: extra columns of each episode's metadata row (e.g. its source
-    episode and frame range). ``videos``: {camera key: (its feature spec, one :class:`VideoRef`
+    ``task_index`` array, if given, indexes ``tasks`` (default: task 0 for every frame).
+    ``episode_metadata``: extra columns of each episode's metadata row (e.g. its source episode
+    and frame range). ``videos``: {camera key: (its feature spec, one :class:`VideoRef`
     per episode)}; the referenced files are taken from the dataset at ``video_source`` (same
     relative paths, ``video_path``) and linked or copied, never re-encoded.
     ``root`` must not exist yet (nothing is overwritten); it is written under a temporary name

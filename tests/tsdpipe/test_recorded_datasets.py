@@ -89,8 +89,9 @@ COMPAT = REPO / "tests" / "lerobot_compat"
 @pytest.fixture(scope="session")
 def lerobot_python():
     """The python of a venv with LeRobot's own loader (lerobot-dataset), built from
-    tests/lerobot_compat/requirements.lock at .venv-lerobot the first time (about 2 minutes, 1.8 GB;
-    PyPI must be reachable then) and rebuilt when the lock changes."""
+    tests/lerobot_compat/requirements.lock at .venv-lerobot by the Makefile's recipe (``make test``
+    does it first; here where it is missing or its lock changed: about 2 minutes, 1.8 GB, PyPI
+    must be reachable then)."""
     import hashlib
     import subprocess
     import sys
@@ -98,16 +99,14 @@ def lerobot_python():
     from filelock import FileLock
 
     venv = REPO / ".venv-lerobot"
-    lock = COMPAT / "requirements.lock"
     stamp = venv / ".installed"
-    wanted = hashlib.sha256(lock.read_bytes()).hexdigest()
+    wanted = hashlib.sha256((COMPAT / "requirements.lock").read_bytes()).hexdigest()
     with FileLock(str(REPO / ".venv-lerobot.lock")):
         if not stamp.is_file() or stamp.read_text() != wanted:
-            subprocess.run([sys.executable, "-m", "venv", "--clear", str(venv)], check=True)
-            done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
-                                   "--disable-pip-version-check", "-r", str(lock)], capture_output=True, text=True)
-            assert done.returncode == 0, f"building {venv} from {lock} failed:\n{done.stderr[-3000:]}"
-            stamp.write_text(wanted)
+            done = subprocess.run(["make", "-B", "--no-print-directory", str(stamp.relative_to(REPO)),
+                                   f"PYTHON={sys.executable}"], cwd=REPO, capture_output=True, text=True)
+            assert done.returncode == 0, f"building {venv} failed:\n{done.stdout[-1500:]}{done.stderr[-3000:]}"
+            assert stamp.read_text() == wanted, f"{stamp}: not the sha256 of the lock it was built from"
     return venv / "bin" / "python"
 
 

@@ -265,7 +265,7 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     threads : torch CPU threads per worker. 1 by default: the batched network is small, and on
         cores shared with the simulators more threads made inference ~3x slower (measured).
     """
-    from policy.model import load_policy
+    from policy.model import policy_metadata
 
     if not 1 <= episodes <= EPISODES_PER_EVAL_SEED:
         raise ValueError(f"--episodes must be in [1, {EPISODES_PER_EVAL_SEED}], got {episodes}")
@@ -273,7 +273,8 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
         raise ValueError("--workers must be >= 1")
     env_args = robomimic_io.read_env_args(data)
     spec = sim.task_of_env_args(env_args)
-    _, meta = load_policy(policy_path, "cpu")  # validates the file before spawning workers
+    # the file checked before any worker starts; each worker (or the in-process run) builds the model
+    meta = policy_metadata(policy_path)
     steps = int(max_steps) if max_steps else spec.max_steps
     workers = min(workers, episodes)
     per_worker = -(-episodes // workers)

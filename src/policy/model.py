@@ -285,13 +285,8 @@ def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, 
     tensor_file.write(path, policy.state_dict(), meta, POLICY_FORMAT)
 
 
-def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPolicy, dict]:
-    """A trained policy (eval mode, on ``device``) and its file's metadata.
-
-    The file is checked against its ``.sha256`` sidecar (if any), then read as tensors and JSON
-    only (:mod:`policy.tensor_file`): a crafted file cannot run code. ValueError naming the file
-    for a file of another kind, an old pickle policy, or weights that do not fit the config.
-    """
+def _read_policy_file(path) -> tuple[dict, dict, PolicyConfig]:
+    """A policy file's tensors, metadata and config, checked up to building the model."""
     from pathlib import Path
 
     from policy import tensor_file
@@ -304,11 +299,36 @@ def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPol
     state_dict, meta = tensor_file.read(path, POLICY_FORMAT, POLICY_FILE)
     try:
         cfg = PolicyConfig.from_dict(meta["config"])
-        policy = DiffusionPolicy(cfg, int(meta["obs_dim"]), int(meta["action_dim"]))
-        policy.load_state_dict(state_dict)
+        int(meta["obs_dim"]), int(meta["action_dim"])
         if not isinstance(meta["obs_keys"], list):
             raise TypeError(f"obs_keys is {type(meta['obs_keys']).__name__}, not a list")
+    except (KeyError, TypeError, ValueError) as err:
+        raise _invalid(path, err) from None
+    return state_dict, {"format": POLICY_FORMAT, **meta}, cfg
+
+
+def _invalid(path, err: Exception) -> ValueError:
+    return ValueError(f"{path}: not a valid {POLICY_FORMAT} {POLICY_FILE} ({type(err).__name__}: {err})")
+
+
+def policy_metadata(path) -> dict:
+    """A policy file's metadata (config, observation keys, ...), checked as by :func:`load_policy`
+    except for the weights' shapes, without building the model (nor importing the schedulers)."""
+    return _read_policy_file(path)[1]
+
+
+def load_policy(path, device: str | torch.device = "auto") -> tuple[DiffusionPolicy, dict]:
+    """A trained policy (eval mode, on ``device``) and its file's metadata.
+
+    The file is checked against its ``.sha256`` sidecar (if any), then read as tensors and JSON
+    only (:mod:`policy.tensor_file`): a crafted file cannot run code. ValueError naming the file
+    for a file of another kind, an old pickle policy, or weights that do not fit the config.
+    """
+    state_dict, meta, cfg = _read_policy_file(path)
+    try:
+        policy = DiffusionPolicy(cfg, int(meta["obs_dim"]), int(meta["action_dim"]))
+        policy.load_state_dict(state_dict)
     except (KeyError, TypeError, RuntimeError, ValueError) as err:
-        raise ValueError(f"{path}: not a valid {POLICY_FORMAT} {POLICY_FILE} ({type(err).__name__}: {err})") from None
+        raise _invalid(path, err) from None
     policy.to(resolve_device(device) if isinstance(device, str) else device).eval()
-    return policy, {"format": POLICY_FORMAT, **meta}
+    return policy, meta

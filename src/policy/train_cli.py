@@ -33,12 +33,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Train as ``args`` say; print steps, final loss, samples/s and wall seconds as JSON."""
     from policy.config import load_config
-    from policy.train import resumable, train
     from tsdcore.settings import parse_assignments
     from tsdcore.validate import validate_demo_file
 
+    # bad input is reported before torch is imported (seconds)
     validate_demo_file(args.data)
     cfg = load_config(args.config, parse_assignments(args.set))
+    from policy.train import resumable, train
+
     resume = args.resume
     if args.auto_resume and not resume:
         resume, why = resumable(args.out, cfg, args.data)

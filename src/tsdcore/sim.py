@@ -273,13 +273,3 @@ def check_scene_files(xml: str, assets_root: str | None = None) -> None:
 def is_success(env) -> bool:
     """The environment's own success check."""
     return bool(env._check_success())
-
-
-def replay_actions(env, model_file: str, initial_state: np.ndarray, actions: np.ndarray) -> bool:
-    """Replay actions from a recorded initial state; True if the task succeeds at any step."""
-    restore(env, model_file, initial_state)
-    for action in actions:
-        env.step(np.asarray(action))
-        if is_success(env):
-            return True
-    return False

@@ -84,4 +84,4 @@ def test_recorded_scene_passes_and_outside_paths_are_refused(lift_scene, tmp_pat
         sim.check_scene_files(env.edit_model_xml(include))
     # The check sits in the one path that loads recorded scenes (replay, expansion, the expert).
     with pytest.raises(ValueError, match="secret.stl.*outside robosuite"):
-        sim.replay_actions(env, outside["absolute mesh"], state, np.zeros((2, 7)))
+        sim.restore(env, outside["absolute mesh"], state)

@@ -6,6 +6,7 @@ replays them.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -63,27 +64,31 @@ def test_layout(generated):
 
 
 def test_replay_reproduces_each_demo_passes_every_phase_in_order_and_ends_in_success(generated):
-    # one replay per demo checks the recorded states bit for bit and the failure taxonomy's
+    # the pipeline's own replay check (one fresh environment for both demos): every recorded
+    # state and observation bit for bit, success at the end, and the failure taxonomy's
     # predicates (tsdcore/phases.py) on the experts' own demos
     task, demos, _ = generated
-    env = sim.make_env(sim.env_args_for(task), seed=0)
-    try:
-        for demo in demos:
-            sim.restore(env, demo.model_file, demo.states[0])
-            tracker = phases.EpisodeTracker(task, env)
-            for t, action in enumerate(demo.actions):
-                np.testing.assert_array_equal(sim.sim_state(env), demo.states[t])
-                raw, _, _, _ = env.step(action)
-                tracker.update(env)
-            np.testing.assert_array_equal(sim.low_dim_obs(raw)["robot0_eef_pos"],
-                                          demo.next_obs["robot0_eef_pos"][-1])
-            assert sim.is_success(env)
-            outcome = tracker.outcome(sim.is_success(env))
-            steps = [outcome["phase_steps"][name] for name in phases.phases_of(task)]
-            assert outcome["phase"] == phases.phases_of(task)[-1], (task, outcome)
-            assert steps == sorted(steps), (task, outcome["phase_steps"])
-    finally:
-        env.close()
+    report = replay_check(demos, sim.env_args_for(task))
+    assert report["replay_success_share"] == 1.0, report
+    assert report["failures"] == [] and report["replayed"] == 2 and report["reproduced"] == 2, report
+    for record in report["per_demo"]:
+        assert record["first_mismatch"] is None and record["success_at_end"], (task, record)
+        steps = [record["phase_steps"][name] for name in phases.phases_of(task)]
+        assert record["phase"] == phases.phases_of(task)[-1], (task, record)
+        assert steps == sorted(steps), (task, record["phase_steps"])
+
+
+@pytest.mark.parametrize("generated", ["lift"], indirect=True)
+def test_replay_check_reports_where_a_replay_departs_from_its_recording(generated):
+    _, demos, _ = generated
+    demo = demos[0]
+    step = demo.num_samples // 2
+    actions = demo.actions.copy()
+    actions[step] = -actions[step]  # the recording no longer follows from its own actions
+    report = replay_check([dataclasses.replace(demo, actions=actions), demo], sim.env_args_for("lift"))
+    assert report["reproduced"] == 1
+    # the observation after the changed action differs first, then the state before the next one
+    assert [r["first_mismatch"] for r in report["per_demo"]] == [step, None]
 
 
 # Regenerated in full, stats included; transport and tool_hang (the slowest experts) their first demo.
@@ -103,13 +108,6 @@ def test_deterministic(generated):
         np.testing.assert_array_equal(x.states, y.states)
         np.testing.assert_array_equal(x.obs["robot0_eef_pos"], y.obs["robot0_eef_pos"])
         assert x.model_file == y.model_file
-
-
-def test_replay_on_fresh_env(generated):
-    task, demos, _ = generated
-    report = replay_check(demos, sim.env_args_for(task))
-    assert report["replay_success_share"] == 1.0, report
-    assert report["failures"] == [] and report["replayed"] == 2
 
 
 def test_unknown_task():

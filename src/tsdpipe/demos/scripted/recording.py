@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tsdcore import sim
+from tsdcore import phases, sim
 from tsdcore.robomimic_io import Demo
 from tsdpipe.demos.scripted.tasks import EXPERTS
 
@@ -227,21 +227,56 @@ def generate_demos(task: str, n_demos: int, seed: int, *, max_attempts: int | No
 def replay_check(demos: list[Demo], env_args: dict) -> dict:
     """Replay each demo's actions from its recorded initial state on one fresh environment.
 
-    Returns ``{"replayed", "succeeded", "replay_success_share", "failures"}``; ``failures``
-    lists the indices (in ``demos``) whose replay never reached success.
+    Every action is replayed (not only up to the first success), and at every step the replay is
+    compared with the recording: the simulator state before each action with ``demo.states``,
+    and the observation after it with each key of ``demo.next_obs`` the demo carries (none when
+    it was read with ``obs_keys=()``). The failure taxonomy's phases (:mod:`tsdcore.phases`) are
+    tracked along the way.
+
+    Returns ``{"replayed", "succeeded", "replay_success_share", "failures", "reproduced",
+    "per_demo"}``: ``failures`` lists the indices (in ``demos``) whose replay never reached
+    success, ``reproduced`` counts the replays equal to their recording at every step, and
+    ``per_demo`` holds one record per demo: ``success_step`` (first step at which the task
+    succeeded, None if never), ``success_at_end``, ``first_mismatch`` (first step whose state
+    or observation differs from the recording, None if none did) and the episode record of
+    :meth:`tsdcore.phases.EpisodeTracker.outcome` (``phase``, ``phase_steps``, ...).
     """
+    task = sim.task_of_env_args(env_args).name
     env = sim.make_env(env_args, seed=0)
-    failures = []
+    records = []
     try:
-        for i, demo in enumerate(demos):
-            if not sim.replay_actions(env, demo.model_file, demo.states[0], demo.actions):
-                failures.append(i)
+        for demo in demos:
+            records.append(_replay_one(env, task, demo))
     finally:
         env.close()
     n = len(demos)
+    failures = [i for i, record in enumerate(records) if record["success_step"] is None]
     return {
         "replayed": n,
         "succeeded": n - len(failures),
         "replay_success_share": (n - len(failures)) / n if n else 0.0,
         "failures": failures,
+        "reproduced": sum(record["first_mismatch"] is None for record in records),
+        "per_demo": records,
     }
+
+
+def _replay_one(env, task: str, demo: Demo) -> dict:
+    """One demo's replay record (see :func:`replay_check`)."""
+    sim.restore(env, demo.model_file, demo.states[0])
+    tracker = phases.EpisodeTracker(task, env)
+    success_step = first_mismatch = None
+    for t, action in enumerate(demo.actions):
+        same = np.array_equal(sim.sim_state(env), demo.states[t])
+        raw, _, _, _ = env.step(np.asarray(action))
+        tracker.update(env)
+        if demo.next_obs:
+            obs = sim.low_dim_obs(raw)
+            same = same and all(key in obs and np.array_equal(obs[key], demo.next_obs[key][t]) for key in demo.next_obs)
+        if not same and first_mismatch is None:
+            first_mismatch = t
+        if success_step is None and sim.is_success(env):
+            success_step = t + 1
+    success_at_end = sim.is_success(env)
+    return {"success_step": success_step, "success_at_end": success_at_end, "first_mismatch": first_mismatch,
+            **tracker.outcome(success_at_end)}

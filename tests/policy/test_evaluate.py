@@ -68,3 +68,37 @@ def test_every_episode_records_its_phases_and_a_zero_action_policy_stalls(demo_f
         assert not episode["success"] and episode["steps"] == steps
         assert episode["phase"] == phases.START and episode["failure"] == "stalled"
         assert set(episode["phase_steps"]) == set(phases.PHASES["lift"]) and episode["hand_spread_m"] < 1e-3
+
+
+def test_workers_end_when_the_evaluation_process_is_killed(demo_file, tmp_path):
+    # SIGKILL leaves the evaluation no chance to end its workers: they (and the forkserver they
+    # are forked from) must end by themselves
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    train(tiny_config(train_steps=1, checkpoint_every=0), demo_file, tmp_path / "run", progress=False)
+    command = [sys.executable, "-m", "policy.evaluate_cli", "--policy", str(tmp_path / "run" / "policy.pt"),
+               "--data", str(demo_file), "--episodes", "2", "--workers", "2", "--max-steps", "100000",
+               "--out", str(tmp_path / "e.json")]
+    run = subprocess.Popen(command, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert run.poll() is None and time.monotonic() < deadline, "the workers never started"
+            below = psutil.Process(run.pid).children(recursive=True)
+            servers = [p for p in below if p.ppid() == run.pid and "multiprocessing.forkserver" in " ".join(p.cmdline())]
+            if servers and len(servers[0].children()) == 2:
+                break
+            time.sleep(0.2)
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+        _, alive = psutil.wait_procs(below, timeout=10)
+        assert alive == [], f"still running after the evaluation was killed: {alive}"
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)

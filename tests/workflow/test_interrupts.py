@@ -1,6 +1,6 @@
 """Ctrl-C (once or twice) and SIGTERM to a real Snakemake run end every process of the run.
 
-The run is signalled while a training and an evaluation with two spawned workers are both
+The run is signalled while a training and an evaluation with two worker processes are both
 running (the smoke configuration with longer trainings and evaluations, so that they overlap).
 Each case starts from the same state; after the signal every job process of the run is gone
 within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal
@@ -80,8 +80,9 @@ def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
     lines = {p.pid: _cmdline(p) for p in procs}
     training = any("-m policy.train_cli" in c for c in lines.values())
     evaluations = [p for p in procs if "-m policy.evaluate_cli" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
-    try:  # the pool's workers (not its resource tracker)
-        with_workers = any(sum("spawn_main" in _cmdline(c) for c in p.children()) >= 2 for p in evaluations)
+    try:  # the workers: children of the evaluation's forkserver (not its resource tracker)
+        servers = [[c for c in p.children() if "multiprocessing.forkserver" in _cmdline(c)] for p in evaluations]
+        with_workers = any(sum(len(s.children()) for s in found) >= 2 for found in servers)
     except psutil.Error:
         with_workers = False
     return training and with_workers
@@ -214,11 +215,11 @@ def test_sigterm_to_a_stage_cli_unwinds_it_and_removes_its_temporary_file(tmp_pa
     assert not (tmp_path / "out.tmp").exists()
 
 
-def test_a_worker_that_called_die_with_parent_ends_when_its_parent_is_killed():
+def test_a_worker_that_called_die_with_ends_when_its_parent_is_killed():
     parent = _python(
         "import subprocess, sys, time\n"
         "child = subprocess.Popen([sys.executable, '-c', 'import os, sys, time; "
-        "from tsdcore.interrupts import die_with_parent; die_with_parent(int(sys.argv[1])); "
+        "from tsdcore.interrupts import die_with; die_with(int(sys.argv[1])); "
         "print(os.getpid(), flush=True); time.sleep(60)', str(__import__('os').getpid())], stdout=sys.stdout)\n"
         "time.sleep(60)\n")
     worker = psutil.Process(int(parent.stdout.readline()))

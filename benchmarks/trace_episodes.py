@@ -3,8 +3,10 @@
 The episodes are the evaluator's own (``policy.evaluate``: the same initial state and diffusion
 noise for episode ``i`` of an evaluation seed), run one at a time. For every step at which the
 object's grasp starts or ends it prints the gripper commands and the object's height over the
-steps before, then the episode's class (:mod:`tsdcore.phases`) and the object's final position:
-enough to tell a release from a slip or a collision.
+steps before, and where a grasp starts, the object's centre in the hand's frame (the offset that
+``benchmarks/grasp_offsets.py`` imposes on the scripted expert); then the episode's class
+(:mod:`tsdcore.phases`) and the object's final position: enough to tell a release from a slip or
+a collision, and a grasp that slipped from one that started off centre.
 
     python benchmarks/trace_episodes.py --policy results/can/policies/B3/seed0/policy.pt \\
         --data results/can/datasets/B3.hdf5 --seed 1000 --episodes 12,25,29
@@ -40,7 +42,8 @@ def trace(policy_path: str, data: str, seed: int, episode: int) -> None:
     slot.noise = torch.Generator().manual_seed(slot.env_seed)
     env, body = slot.env, OBJECT_BODY[spec.name](slot.env)
     probe = slot.phases.probe
-    log = []  # (step, gripper command, object position, held)
+    site = env.robots[0].eef_site_id["right"]
+    log = []  # (step, gripper command, object position, held, object centre in the hand's frame)
     while not slot.done:
         obs = torch.from_numpy(np.stack([np.stack(slot.history)]))
         chunk = policy.predict_action(obs, generator=[slot.noise]).cpu().numpy()[0]
@@ -48,8 +51,9 @@ def trace(policy_path: str, data: str, seed: int, episode: int) -> None:
             before = slot.steps
             ev._run_chunk(slot, action[None], meta["obs_keys"], job)
             if slot.steps > before:
-                log.append((slot.steps, float(action[-1]), np.array(env.sim.data.body_xpos[body]),
-                            bool(probe.carries[0].held(env))))
+                position = np.array(env.sim.data.body_xpos[body])
+                hand = env.sim.data.site_xmat[site].reshape(3, 3).T @ (position - env.sim.data.site_xpos[site])
+                log.append((slot.steps, float(action[-1]), position, bool(probe.carries[0].held(env)), hand))
             if slot.done:
                 break
     outcome = slot.phases.outcome(slot.success)
@@ -57,9 +61,10 @@ def trace(policy_path: str, data: str, seed: int, episode: int) -> None:
           f" after {slot.steps} steps")
     for i in range(1, len(log)):
         if log[i][3] != log[i - 1][3]:
-            step, _, pos, held = log[i]
+            step, _, pos, held, hand = log[i]
             window = log[max(0, i - BEFORE_STEPS): i + 1]
-            print(f"  step {step}: {'grasped' if held else 'out of the gripper'} at {np.round(pos, 3)}")
+            print(f"  step {step}: {'grasped' if held else 'out of the gripper'} at {np.round(pos, 3)}"
+                  + (f", centre in the hand's frame {np.round(hand, 3)} m" if held else ""))
             print(f"    gripper commands before: {[round(w[1], 2) for w in window]}")
             print(f"    object height before (m): {[round(float(w[2][2]), 3) for w in window]}")
     print(f"  final object position {np.round(log[-1][2], 3)}")

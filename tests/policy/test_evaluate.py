@@ -99,6 +99,8 @@ def test_workers_end_when_the_evaluation_process_is_killed(demo_file, tmp_path):
         run.wait()
         _, alive = psutil.wait_procs(below, timeout=10)
         assert alive == [], f"still running after the evaluation was killed: {alive}"
-    finally:
-        if run.poll() is None:
+    finally:  # whatever failed: nothing of the evaluation's session left running
+        try:
             os.killpg(run.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -10,14 +10,13 @@ task's own success check (``sim.is_success``) or after ``TaskSpec.max_steps`` co
 Every episode's record also says how far it got and, when it failed, how
 (:mod:`tsdcore.phases`: its furthest phase, the first step of each phase, the failure class).
 
-Inference is batched: each worker process runs up to ``envs_per_worker`` environments in lockstep;
-at every chunk boundary the policy is called once for all active environments, then each executes
-its ``n_action_steps`` actions. Finished slots are refilled at the next boundary, so all slots stay
-in phase. Episodes are spread over ``workers`` processes, forked from one server process that
-imported torch, the schedulers and robosuite once (multiprocessing's forkserver), so that a worker
-starts without importing them again. Each episode draws its diffusion noise from its own generator,
-seeded like its scene, so an episode's outcome does not depend on ``workers`` or on which episodes
-share its batch (up to float rounding of batched kernels).
+Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
+lockstep; at every chunk boundary the policy is called once for all active environments, then
+each executes its ``n_action_steps`` actions. Finished slots are refilled at the next boundary,
+so all slots stay in phase. Episodes are spread over ``workers`` processes (spawn). Each
+episode draws its diffusion noise from its own generator, seeded like its scene, so an
+episode's outcome does not depend on ``workers`` or on which episodes share its batch (up to
+float rounding of batched kernels).
 """
 
 from __future__ import annotations
@@ -41,9 +40,6 @@ EPISODES_PER_EVAL_SEED = 1000
 # Default cap of lockstep envs per worker (memory); more envs per batched policy call cut the
 # policy's share of rollout time (benchmarks/policy_rollout.py prints it per count).
 MAX_DEFAULT_LOCKSTEP_ENVS = 32
-# What the forkserver imports before it forks the workers: what :func:`run_episodes` imports
-# (robosuite after tsdcore.sim, which quiets its import-time logging).
-WORKER_PRELOAD = ["tsdcore.sim", "robosuite", "policy.model", "diffusers", "policy.evaluate"]
 
 
 def episode_env_seed(episode: int, seed: int) -> int:
@@ -146,7 +142,7 @@ def _finish_episode(slot: _Slot, job: dict, idle_envs: list, notes: list) -> dic
 
 
 def run_episodes(job: dict) -> dict:
-    """Worker entry point (module level, picklable by name): roll out ``job['episodes']``.
+    """Worker entry point (module level, spawn-safe): roll out ``job['episodes']``.
 
     Up to ``job['envs_per_worker']`` episodes run in lockstep: one batched policy call gives every
     running episode its next action chunk; a finished episode's environment starts the next one.
@@ -196,9 +192,8 @@ def run_episodes(job: dict) -> dict:
 def _worker_main(job: dict, conn, evaluation_pid: int) -> None:
     """Entry point of one evaluation process: its episodes' results, or the error, to ``conn``.
 
-    Ctrl-C reaches the whole process group: the parent handles it and ends the workers. The
-    worker's parent is the forkserver, which lives until its last worker ends, so the worker
-    watches the evaluation process itself and ends with it, even when it is killed.
+    Ctrl-C reaches the whole process group: the parent handles it and ends the workers; the
+    worker ends with the evaluation process, even when that is killed.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with(evaluation_pid)
@@ -214,7 +209,7 @@ def _worker_main(job: dict, conn, evaluation_pid: int) -> None:
 
 
 def run_in_processes(jobs: list[dict]) -> list[dict]:
-    """:func:`run_episodes` of each job in its own worker process, results in job order.
+    """:func:`run_episodes` of each job in its own spawned process, results in job order.
 
     Each process has its own pipe, so a process that dies (SIGKILL, or the SIGTERM a stopping
     workflow sends to every job process) cannot leave a shared queue locked: the parent sees
@@ -224,8 +219,7 @@ def run_in_processes(jobs: list[dict]) -> list[dict]:
     """
     from multiprocessing.connection import wait
 
-    context = mp.get_context("forkserver")
-    context.set_forkserver_preload(WORKER_PRELOAD)
+    context = mp.get_context("spawn")
     processes, pipes = [], {}
     try:
         for index, job in enumerate(jobs):

@@ -121,8 +121,8 @@ def _send(proc, sig: int) -> None:
 def die_with(pid: int) -> None:
     """End this process as soon as process ``pid`` ends, however it ends (even by SIGKILL).
 
-    ``pid`` need not be this process's parent: a worker forked by a forkserver watches the
-    evaluation that asked for it. On Linux a daemon thread waits on a pidfd of ``pid`` and exits
+    ``pid`` need not be this process's parent (a process started through a server, such as
+    multiprocessing's forkserver, can watch the one that asked for it). On Linux a daemon thread waits on a pidfd of ``pid`` and exits
     (status 1) when it becomes readable; where ``pid`` is the parent, the kernel also sends SIGKILL
     when the parent ends (``PR_SET_PDEATHSIG``). If ``pid`` has already ended, the process exits
     at once. Elsewhere nothing is done.

@@ -88,9 +88,6 @@ def _quiet_robosuite() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-_quiet_robosuite()  # also before an import of robosuite that follows this module's (a forkserver's preload)
-
-
 def basic_controller_config() -> dict:
     """robosuite 1.5's BASIC composite controller, OSC_POSE delta arm, reduced to the arm part."""
     _quiet_robosuite()

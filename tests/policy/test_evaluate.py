@@ -71,8 +71,7 @@ def test_every_episode_records_its_phases_and_a_zero_action_policy_stalls(demo_f
 
 
 def test_workers_end_when_the_evaluation_process_is_killed(demo_file, tmp_path):
-    # SIGKILL leaves the evaluation no chance to end its workers: they (and the forkserver they
-    # are forked from) must end by themselves
+    # SIGKILL leaves the evaluation no chance to end its workers: they must end by themselves
     import os
     import signal
     import subprocess
@@ -91,8 +90,7 @@ def test_workers_end_when_the_evaluation_process_is_killed(demo_file, tmp_path):
         while True:
             assert run.poll() is None and time.monotonic() < deadline, "the workers never started"
             below = psutil.Process(run.pid).children(recursive=True)
-            servers = [p for p in below if p.ppid() == run.pid and "multiprocessing.forkserver" in " ".join(p.cmdline())]
-            if servers and len(servers[0].children()) == 2:
+            if sum("spawn_main" in " ".join(p.cmdline()) for p in below) == 2:
                 break
             time.sleep(0.2)
         os.kill(run.pid, signal.SIGKILL)

@@ -80,9 +80,8 @@ def _training_and_evaluation_with_workers(procs: list[psutil.Process]) -> bool:
     lines = {p.pid: _cmdline(p) for p in procs}
     training = any("-m policy.train_cli" in c for c in lines.values())
     evaluations = [p for p in procs if "-m policy.evaluate_cli" in lines[p.pid] and not lines[p.pid].startswith("/bin/")]
-    try:  # the workers: children of the evaluation's forkserver (not its resource tracker)
-        servers = [[c for c in p.children() if "multiprocessing.forkserver" in _cmdline(c)] for p in evaluations]
-        with_workers = any(sum(len(s.children()) for s in found) >= 2 for found in servers)
+    try:  # the pool's workers (not its resource tracker)
+        with_workers = any(sum("spawn_main" in _cmdline(c) for c in p.children()) >= 2 for p in evaluations)
     except psutil.Error:
         with_workers = False
     return training and with_workers

@@ -47,7 +47,6 @@ def run_offset(offset: np.ndarray, attempts: int, seed: int) -> tuple[Counter, n
                 if sim.is_success(env):
                     success = True
                     break
-            tasks._body_pos = true_position
             record = tracker.outcome(success)
             outcomes["success" if success else f"{record['phase']}: {record['failure']}"] += 1
     finally:

@@ -32,7 +32,7 @@ import numpy as np
 
 from tsdcore import phases, robomimic_io, sim
 from tsdcore.cli_util import write_json
-from tsdcore.interrupts import die_with
+from tsdcore.interrupts import die_with_parent
 
 EVAL_SEED_BASE = 10_000
 # Episodes per evaluation seed: the initial states of seeds s and s + 1 never overlap.
@@ -189,14 +189,13 @@ def run_episodes(job: dict) -> dict:
             "wall_s": time.perf_counter() - t_start}
 
 
-def _worker_main(job: dict, conn, evaluation_pid: int) -> None:
+def _worker_main(job: dict, conn, parent_pid: int) -> None:
     """Entry point of one evaluation process: its episodes' results, or the error, to ``conn``.
 
-    Ctrl-C reaches the whole process group: the parent handles it and ends the workers; the
-    worker ends with the evaluation process, even when that is killed.
+    Ctrl-C reaches the whole process group: the parent handles it and ends the workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with(evaluation_pid)
+    die_with_parent(parent_pid)
     try:
         message = (True, run_episodes(job))
     except BaseException as err:  # noqa: BLE001 - handed to the parent, which raises it

@@ -16,8 +16,8 @@ processes) run on as orphans. Two pieces close that gap:
   KeyboardInterrupt would cut its cleanup short. Snakemake's SIGTERM handler is run in a thread
   of its own: it takes the scheduler's non-reentrant lock, and run inside the signal handler it
   hangs Snakemake for good whenever SIGTERM arrives while the main thread holds that lock.
-- :func:`die_with`, run at the start of a worker process, ends the worker when the process
-  that asked for it ends, however it ends (even by SIGKILL).
+- :func:`die_with_parent`, run at the start of a worker process, makes the kernel end the
+  worker when the process that started it ends, however it ends (even by SIGKILL).
 
 The stage CLIs turn SIGTERM and SIGINT into an exception (:func:`tsdcore.cli_util.run_cli`),
 so a stopped job removes its temporary files; every output is written to a temporary name and
@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import select
 import signal
 import sys
 import threading
@@ -118,28 +117,15 @@ def _send(proc, sig: int) -> None:
         pass
 
 
-def die_with(pid: int) -> None:
-    """End this process as soon as process ``pid`` ends, however it ends (even by SIGKILL).
+def die_with_parent(parent_pid: int) -> None:
+    """End this process with SIGKILL when its parent ends (Linux; elsewhere nothing is done).
 
-    ``pid`` need not be this process's parent (a process started through a server, such as
-    multiprocessing's forkserver, can watch the one that asked for it). On Linux a daemon thread waits on a pidfd of ``pid`` and exits
-    (status 1) when it becomes readable; where ``pid`` is the parent, the kernel also sends SIGKILL
-    when the parent ends (``PR_SET_PDEATHSIG``). If ``pid`` has already ended, the process exits
-    at once. Elsewhere nothing is done.
+    ``parent_pid`` is the parent's pid as the parent saw it: if the parent has already gone
+    before this call, the process exits at once.
     """
-    if not sys.platform.startswith("linux"):
-        return
-    if pid == os.getppid():
+    if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
             raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
-    try:
-        pidfd = os.pidfd_open(pid)
-    except ProcessLookupError:
+    if os.getppid() != parent_pid:
         os._exit(1)
-
-    def wait_for_exit() -> None:
-        select.select([pidfd], [], [])
-        os._exit(1)
-
-    threading.Thread(target=wait_for_exit, name=f"die-with-{pid}", daemon=True).start()

@@ -1,6 +1,6 @@
 """Ctrl-C (once or twice) and SIGTERM to a real Snakemake run end every process of the run.
 
-The run is signalled while a training and an evaluation with two worker processes are both
+The run is signalled while a training and an evaluation with two spawned workers are both
 running (the smoke configuration with longer trainings and evaluations, so that they overlap).
 Each case starts from the same state; after the signal every job process of the run is gone
 within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal
@@ -214,11 +214,11 @@ def test_sigterm_to_a_stage_cli_unwinds_it_and_removes_its_temporary_file(tmp_pa
     assert not (tmp_path / "out.tmp").exists()
 
 
-def test_a_worker_that_called_die_with_ends_when_its_parent_is_killed():
+def test_a_worker_that_called_die_with_parent_ends_when_its_parent_is_killed():
     parent = _python(
         "import subprocess, sys, time\n"
         "child = subprocess.Popen([sys.executable, '-c', 'import os, sys, time; "
-        "from tsdcore.interrupts import die_with; die_with(int(sys.argv[1])); "
+        "from tsdcore.interrupts import die_with_parent; die_with_parent(int(sys.argv[1])); "
         "print(os.getpid(), flush=True); time.sleep(60)', str(__import__('os').getpid())], stdout=sys.stdout)\n"
         "time.sleep(60)\n")
     worker = psutil.Process(int(parent.stdout.readline()))

@@ -38,14 +38,18 @@ from tsdpipe.reports.tables import manifest_entry, read_failure_table
 REPO = Path(__file__).resolve().parents[1]
 
 
+def snakemake_command(workdir: Path, *args: str) -> list[str]:
+    """The command line of a Snakemake run of the pipeline's Snakefile in ``workdir``."""
+    return [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(workdir), *args]
+
+
 def run_snakemake(workdir: Path, *args: str, cache_dir: Path | None = None, check: bool = True):
     """Run the pipeline's Snakefile in ``workdir`` (a real Snakemake process); return the result."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     if cache_dir is not None:
         env["SNAKEMAKE_OUTPUT_CACHE"] = str(cache_dir)
-    cmd = [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(workdir), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    proc = subprocess.run(snakemake_command(workdir, *args), capture_output=True, text=True, env=env)
     if check and proc.returncode != 0:
         raise AssertionError(f"snakemake failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
     return proc
@@ -56,11 +60,16 @@ _SMOKE = yaml.safe_load(SMOKE_CONFIG.read_text())
 SMOKE_DATASETS = tuple(_SMOKE["datasets"]["names"])
 SMOKE_EVAL_MAX_STEPS = _SMOKE["policy"]["eval_max_steps"]
 
-
-def smoke_command(workdir: Path) -> list[str]:
-    """The full smoke run of the pipeline in ``workdir`` (a real Snakemake command line)."""
-    return [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(workdir), "-j2", "all",
-            "--configfile", str(SMOKE_CONFIG)]
+# The smoke configuration with trainings long enough to be caught mid-way (a smoke training left
+# running would take longer than the tests' deadlines to end by itself) and evaluations with two
+# worker processes each, for the kill and interrupt tests (tests/conftest.py ``half_trained``).
+LONG_TRAININGS = {"policy": {"params": {"train_steps": 200, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
+                  "datasets": {"names": ["B2", "B1"]}}
+LONG_TRAINING_DATASETS = tuple(LONG_TRAININGS["datasets"]["names"])
+# Trained before the state those tests start from: with its policy at hand, the start's first
+# jobs are its evaluation and the other training, both at once (an evaluation takes one job slot).
+PRETRAINED = ("B2",)
+LONG_TRAINING_ARGS = ("-j2", "--set-threads", "evaluate_policy=1")
 
 
 def deterministic_outputs(workdir: Path) -> dict[str, str]:

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from helpers import SMOKE_CONFIG, SMOKE_DATASETS, deterministic_outputs, run_snakemake, smoke_command
-from helpers import check_smoke_outputs
+from helpers import LONG_TRAINING_DATASETS, SMOKE_CONFIG, check_smoke_outputs, copy_cache, deterministic_outputs
+from helpers import run_snakemake, snakemake_command
 
 
 def _env(cache: Path) -> dict:
@@ -25,19 +25,21 @@ def _env(cache: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(request, tmp_path):
-    """SIGKILL to Snakemake and every job, during the first training; a plain rerun completes.
+def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(half_trained, tmp_path):
+    """SIGKILL to Snakemake and every job, during a training; a plain rerun completes.
 
-    The rerun needs no --unlock, resumes the killed training from its checkpoint, consumes no
-    partial file, and ends bit-identical to an uninterrupted run from scratch (the session's
-    first smoke run): masks, datasets, policies, frame and success tables. That is also the
-    determinism check: two runs from scratch, in other folders with other caches.
+    The run starts where the interrupt tests start (tests/conftest.py ``half_trained``: two
+    evaluation and the other training at once). The rerun needs no --unlock, resumes the killed
+    training from its checkpoint, consumes no partial file, and ends bit-identical to an
+    uninterrupted run from the same state: masks, datasets, policies, frame and success tables.
+    (Runs from scratch in other folders and caches matching the first smoke run:
+    tests/workflow/test_clones.py.)
     """
-    work, cache = tmp_path / "work", tmp_path / "cache"
+    work, cache = tmp_path / "work", copy_cache(half_trained["start_cache"], tmp_path / "cache")
     work.mkdir()
-    cache.mkdir()
-    run = subprocess.Popen(smoke_command(work), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                           env=_env(cache), start_new_session=True)
+    configs = half_trained["configs"]
+    run = subprocess.Popen(snakemake_command(work, "all", *configs), stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL, env=_env(cache), start_new_session=True)
     policies = work / "results" / "smoke" / "lift" / "policies"
     deadline = time.monotonic() + 900
     try:
@@ -52,15 +54,14 @@ def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(
     assert not all((policies / n / "seed0" / "train.json").exists() for n in interrupted)
     assert list((work / ".snakemake" / "locks").glob("*.lock")), "the kill left no lock: not a real test"
 
-    rerun = run_snakemake(work, "-j2", "all", "--configfile", str(SMOKE_CONFIG), cache_dir=cache)
+    rerun = run_snakemake(work, "all", *configs, cache_dir=cache)
     assert "removed a stale lock left by a killed run" in rerun.stderr
     logs = [(work / "results" / "smoke" / "logs" / "lift" / f"train_{n}_seed0.log").read_text()
             for n in interrupted]
     assert any("resuming from step" in log for log in logs), logs
-    check_smoke_outputs(work, SMOKE_DATASETS)
+    check_smoke_outputs(work, LONG_TRAINING_DATASETS)
     assert not list((work / "results").rglob("*.tmp")), "a partial file was left behind"
-    # asked for only now: this test's own runs need not wait for another worker to make it
-    assert deterministic_outputs(work) == request.getfixturevalue("smoke_first_run")["outputs"]
+    assert deterministic_outputs(work) == half_trained["outputs"]
 
 
 def test_a_second_live_run_in_the_same_folder_is_refused(tmp_path):

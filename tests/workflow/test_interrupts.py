@@ -1,11 +1,12 @@
 """Ctrl-C (once or twice) and SIGTERM to a real Snakemake run end every process of the run.
 
 The run is signalled while a training and an evaluation with two spawned workers are both
-running (the smoke configuration with longer trainings and evaluations, so that they overlap).
-Each case starts from the same state; after the signal every job process of the run is gone
-within 10 s, Snakemake itself within 60 s, and nothing is half-written; after the two-signal
-cases the next run completes, with outputs bit-identical to an uninterrupted run of the same
-configuration.
+running. Each case starts from the same state (tests/conftest.py ``half_trained``: the smoke
+configuration with longer trainings and two evaluation workers, one of its two policies
+already trained), so its first jobs are that policy's evaluation and the other training, at
+once. After the signal every job process of the run is gone within 10 s, Snakemake itself
+within 60 s, and nothing is half-written; after the two-signal cases the next run completes,
+with outputs bit-identical to an uninterrupted run from the same state.
 """
 
 from __future__ import annotations
@@ -19,15 +20,9 @@ from pathlib import Path
 
 import psutil
 import pytest
-import yaml
 
-from helpers import SMOKE_CONFIG, copy_cache, deterministic_outputs, run_snakemake, smoke_command
+from helpers import copy_cache, deterministic_outputs, run_snakemake, snakemake_command
 
-# Trainings long enough, and evaluations with two workers each, so that both run at once; an
-# evaluation takes one of the three job slots, so a training runs beside it.
-OVERLAP = {"policy": {"params": {"train_steps": 200, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
-           "datasets": {"names": ["A3", "B2", "B1", "A3_expand_full"]}}
-OVERLAP_ARGS = ["-j3", "--set-threads", "evaluate_policy=1"]
 # (case, whom the signals go to, the signals): Ctrl-C in a terminal signals the whole process
 # group; a scheduler or `kill` signals Snakemake alone.
 CASES = [("Ctrl-C", "group", [signal.SIGINT]),
@@ -35,10 +30,10 @@ CASES = [("Ctrl-C", "group", [signal.SIGINT]),
          ("SIGTERM (a scheduler)", "snakemake", [signal.SIGTERM]),
          ("SIGINT, then SIGTERM", "snakemake", [signal.SIGINT, signal.SIGTERM])]
 # The rerun is checked after the two-signal cases: the second signal cuts Snakemake's own
-# clean-up short, so they leave the most to take over (a run takes about a minute).
+# clean-up short, so they leave the most to take over.
 RERUN_CASES = {"Ctrl-C twice", "SIGINT, then SIGTERM"}
-# Seconds after the first signal by which every job process must have ended (a smoke training
-# left running would take longer to finish by itself), and Snakemake's own process.
+# Seconds after the first signal by which every job process must have ended (a training of
+# helpers.LONG_TRAININGS left running would take longer to finish by itself), and Snakemake's own.
 JOBS_END_S = 10
 SNAKEMAKE_END_S = 60
 
@@ -146,31 +141,15 @@ def _interrupt(case: str, target: str, signals: list, command: list[str], work: 
         run.wait()
 
 
-@pytest.fixture(scope="module")
-def uninterrupted(smoke_first_run, tmp_path_factory):
-    """The overlap configuration's command-line arguments and the outputs of an uninterrupted run."""
-    root = tmp_path_factory.mktemp("uninterrupted")
-    overlap = root / "overlap.yaml"
-    overlap.write_text(yaml.safe_dump(OVERLAP))
-    configs = ["--configfile", str(SMOKE_CONFIG), str(overlap), *OVERLAP_ARGS]
-    reference = root / "reference"
-    reference.mkdir()
-    run_snakemake(reference, "all", *configs, cache_dir=copy_cache(smoke_first_run["cache"], root / "cache"))
-    return configs, deterministic_outputs(reference)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(("case", "target", "signals"), CASES, ids=[case for case, _, _ in CASES])
 def test_an_interrupt_ends_every_process_of_the_run_and_the_rerun_completes(
-        smoke_first_run, uninterrupted, tmp_path, case, target, signals):
-    # every case starts from the same state, the smoke run's cache (demos, TSD, datasets) and no
-    # results, so that each has trainings and evaluations left to overlap
-    configs, expected = uninterrupted
-    work, cache = tmp_path / "work", copy_cache(smoke_first_run["cache"], tmp_path / "cache")
+        half_trained, tmp_path, case, target, signals):
+    work, cache = tmp_path / "work", copy_cache(half_trained["start_cache"], tmp_path / "cache")
     work.mkdir()
-    command = smoke_command(work)
-    command = command[: command.index("-j2")] + ["all", *configs]
-    _interrupt(case, target, signals, command, work, cache, tmp_path / "interrupted.log")
+    configs = half_trained["configs"]
+    _interrupt(case, target, signals, snakemake_command(work, "all", *configs), work, cache,
+               tmp_path / "interrupted.log")
     # nothing half-written: no temporary file, every artifact matches its sidecar
     assert not list((work / "results").rglob("*.tmp"))
     check = subprocess.run([sys.executable, "-m", "tsdcore.integrity", "check", str(work / "results")],
@@ -180,7 +159,7 @@ def test_an_interrupt_ends_every_process_of_the_run_and_the_rerun_completes(
         return
     # the next run takes over and gives what the uninterrupted run gave
     run_snakemake(work, "all", *configs, cache_dir=cache)
-    assert deterministic_outputs(work) == expected
+    assert deterministic_outputs(work) == half_trained["outputs"]
 
 
 # --- the pieces, with real processes (fast) ------------------------------------------------------

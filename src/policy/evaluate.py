@@ -21,9 +21,11 @@ float rounding of batched kernels).
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 from collections import deque
 from pathlib import Path
@@ -141,6 +143,25 @@ def _finish_episode(slot: _Slot, job: dict, idle_envs: list, notes: list) -> dic
     return entry
 
 
+def _load_diffusers_without_dynamo() -> None:
+    """Import diffusers (the policy's schedulers) with ``torch._dynamo`` held back, if neither is loaded.
+
+    diffusers' utilities import ``torch._dynamo``, a large part of an evaluation process's start
+    (docs/operations.md), for a decorator of its models under ``torch.compile``, and fall back to a
+    no-op one where it cannot be imported; the schedulers use neither, and no torch module loads
+    in that time. Once diffusers is loaded, ``torch._dynamo`` imports as usual. (A training gains
+    nothing from this: ``torch.optim`` imports ``torch._dynamo``.)
+    """
+    if "diffusers" in sys.modules or "torch._dynamo" in sys.modules:
+        return
+    sys.modules["torch._dynamo"] = None  # ``import torch._dynamo`` raises ImportError meanwhile
+    try:
+        importlib.import_module("diffusers.schedulers.scheduling_ddpm")
+        importlib.import_module("diffusers.schedulers.scheduling_ddim")
+    finally:
+        del sys.modules["torch._dynamo"]
+
+
 def run_episodes(job: dict) -> dict:
     """Worker entry point (module level, spawn-safe): roll out ``job['episodes']``.
 
@@ -151,6 +172,7 @@ def run_episodes(job: dict) -> dict:
 
     from policy.model import load_policy
 
+    _load_diffusers_without_dynamo()
     threads = int(job.get("threads") or 0)
     if threads > 0:
         torch.set_num_threads(threads)

@@ -30,6 +30,22 @@ def test_evaluate_with_worker_processes(demo_file, tmp_path):
     assert summary["workers"] == 2 and all(e["steps"] == 3 for e in summary["per_episode"])
 
 
+def test_an_evaluation_process_loads_diffusers_without_torch_dynamo_and_can_import_it_after(demo_file, tmp_path):
+    import subprocess
+    import sys
+
+    train(tiny_config(train_steps=1, checkpoint_every=0), demo_file, tmp_path / "run", progress=False)
+    code = ("import sys, json\n"
+            "from policy.evaluate import evaluate\n"
+            f"summary = evaluate({str(tmp_path / 'run' / 'policy.pt')!r}, {str(demo_file)!r}, episodes=1, max_steps=3)\n"
+            "held_back = 'torch._dynamo' not in sys.modules and 'diffusers' in sys.modules\n"
+            "import torch._dynamo\n"  # diffusers' fallback did not leave it unimportable
+            "print(json.dumps([held_back, summary['episodes'], callable(torch._dynamo.allow_in_graph)]))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [True, 1, True]
+
+
 def test_a_worker_error_reaches_the_parent_and_no_worker_is_left(tmp_path):
     import multiprocessing as mp
 

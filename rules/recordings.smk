@@ -48,6 +48,7 @@ rule recording_figures:
         ),
     log:
         log_path("recorded", "{recording}", "tsd_figures.log"),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
     params:
@@ -58,6 +59,7 @@ rule recording_figures:
         prefix=lambda wildcards, output: output.figures[0].removesuffix(
             f"{TSD_FIGURES[0]}.png"
         ),
+        code=TSD_CODE,
     shell:
         "python -m tsd plot {input.saliency} --demos {params.path} {params.reader}"
         " --prefix {params.prefix} --title {wildcards.recording} 2> {log}"

@@ -46,16 +46,19 @@ rule tsd_figures:
         ),
     log:
         log_path("{task}", "tsd_figures.log"),
+    cache: True
     conda:
         "../envs/pipeline.yaml"
     threads: 1
     params:
+        task="{task}",
         prefix=lambda wildcards, output: output.figures[0].removesuffix(
             f"{TSD_FIGURES[0]}.png"
         ),
+        code=TSD_CODE,
     shell:
         "python -m tsd plot {input.saliency} --demos {input.demos} --prefix {params.prefix}"
-        " --title {wildcards.task} 2> {log}"
+        " --title {params.task} 2> {log}"
 
 
 rule tsd_convergence:

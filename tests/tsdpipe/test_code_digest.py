@@ -109,9 +109,9 @@ def clone(tmp_path, monkeypatch):
 def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_import_it(clone):
     src = clone / "src"
     before = _cached_rules(clone)
-    assert set(before) == {"demos", "replay_check", "tsd_detect", "tsd_convergence", "dataset",
+    assert set(before) == {"demos", "replay_check", "tsd_detect", "tsd_figures", "tsd_convergence", "dataset",
                            "expansion_datasets", "train_policy", "evaluate_policy", "recording_saliency",
-                           "recording_convergence", "recording_dataset"}
+                           "recording_figures", "recording_convergence", "recording_dataset"}
     needs = {rule: _imported_files(info["module"], src) for rule, info in before.items()}
     for rule, info in before.items():
         # the param names the module the command runs (so a renamed command cannot keep a stale key)

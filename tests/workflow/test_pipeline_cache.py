@@ -32,7 +32,8 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
     demos, stats, replay = f"{res}/demos.hdf5", f"{res}/demos.json", f"{res}/replay.json"
     digests = {f"{demos}.sha256"}
     saliency = {f"{res}/saliency.h5", f"{res}/saliency.h5.sha256", f"{res}/saliency.json", f"{res}/convergence.json",
-                "figures/smoke/lift/tsd_convergence.png", "figures/smoke/lift/tsd_convergence.pdf"}
+                *(f"figures/smoke/lift/tsd_{n}.{e}" for n in ("convergence", "trajectories", "entropy", "centripetal")
+                  for e in ("png", "pdf"))}
     names = SMOKE_DATASETS
     datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "hdf5.sha256", "json")}
     datasets.add(f"{res}/datasets/expansion.json")

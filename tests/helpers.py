@@ -60,9 +60,9 @@ _SMOKE = yaml.safe_load(SMOKE_CONFIG.read_text())
 SMOKE_DATASETS = tuple(_SMOKE["datasets"]["names"])
 SMOKE_EVAL_MAX_STEPS = _SMOKE["policy"]["eval_max_steps"]
 
-# The smoke configuration with trainings long enough to be caught mid-way (a smoke training left
-# running would take longer than the tests' deadlines to end by itself) and evaluations with two
-# worker processes each, for the kill and interrupt tests (tests/conftest.py ``half_trained``).
+# The smoke configuration with trainings long enough to be caught mid-way (one left running would
+# take longer than the tests' deadlines to end by itself) and evaluations with two worker
+# processes each, for the kill and interrupt tests (tests/conftest.py ``half_trained``).
 LONG_TRAININGS = {"policy": {"params": {"train_steps": 200, "checkpoint_every": 50}, "episodes": 2, "eval_workers": 2},
                   "datasets": {"names": ["B2", "B1"]}}
 LONG_TRAINING_DATASETS = tuple(LONG_TRAININGS["datasets"]["names"])

@@ -28,10 +28,11 @@ def _env(cache: Path) -> dict:
 def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(half_trained, tmp_path):
     """SIGKILL to Snakemake and every job, during a training; a plain rerun completes.
 
-    The run starts where the interrupt tests start (tests/conftest.py ``half_trained``: two
-    evaluation and the other training at once). The rerun needs no --unlock, resumes the killed
-    training from its checkpoint, consumes no partial file, and ends bit-identical to an
-    uninterrupted run from the same state: masks, datasets, policies, frame and success tables.
+    The run starts where the interrupt tests start (tests/conftest.py ``half_trained``: an
+    evaluation with two workers and the other training at once). The rerun needs no --unlock,
+    resumes the killed training from its checkpoint, consumes no partial file, and ends
+    bit-identical to an uninterrupted run from the same state: masks, datasets, policies, frame
+    and success tables.
     (Runs from scratch in other folders and caches matching the first smoke run:
     tests/workflow/test_clones.py.)
     """

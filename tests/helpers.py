@@ -43,13 +43,20 @@ def snakemake_command(workdir: Path, *args: str) -> list[str]:
     return [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(workdir), *args]
 
 
-def run_snakemake(workdir: Path, *args: str, cache_dir: Path | None = None, check: bool = True):
-    """Run the pipeline's Snakefile in ``workdir`` (a real Snakemake process); return the result."""
+def snakemake_env(cache_dir: Path | None = None) -> dict[str, str]:
+    """This environment for a Snakemake run: this venv first on PATH (the rules run ``python -m``),
+    and the output cache at ``cache_dir`` when given."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     if cache_dir is not None:
         env["SNAKEMAKE_OUTPUT_CACHE"] = str(cache_dir)
-    proc = subprocess.run(snakemake_command(workdir, *args), capture_output=True, text=True, env=env)
+    return env
+
+
+def run_snakemake(workdir: Path, *args: str, cache_dir: Path | None = None, check: bool = True):
+    """Run the pipeline's Snakefile in ``workdir`` (a real Snakemake process); return the result."""
+    proc = subprocess.run(snakemake_command(workdir, *args), capture_output=True, text=True,
+                          env=snakemake_env(cache_dir))
     if check and proc.returncode != 0:
         raise AssertionError(f"snakemake failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
     return proc

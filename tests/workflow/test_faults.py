@@ -15,13 +15,7 @@ from pathlib import Path
 import pytest
 
 from helpers import LONG_TRAINING_DATASETS, SMOKE_CONFIG, check_smoke_outputs, copy_cache, deterministic_outputs
-from helpers import run_snakemake, snakemake_command
-
-
-def _env(cache: Path) -> dict:
-    env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache))
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    return env
+from helpers import run_snakemake, snakemake_command, snakemake_env
 
 
 @pytest.mark.slow
@@ -40,7 +34,7 @@ def test_pipeline_killed_mid_training_completes_on_rerun_with_identical_results(
     work.mkdir()
     configs = half_trained["configs"]
     run = subprocess.Popen(snakemake_command(work, "all", *configs), stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL, env=_env(cache), start_new_session=True)
+                           stderr=subprocess.DEVNULL, env=snakemake_env(cache), start_new_session=True)
     policies = work / "results" / "smoke" / "lift" / "policies"
     deadline = time.monotonic() + 900
     try:

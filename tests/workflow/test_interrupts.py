@@ -21,7 +21,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from helpers import copy_cache, deterministic_outputs, run_snakemake, snakemake_command
+from helpers import copy_cache, deterministic_outputs, run_snakemake, snakemake_command, snakemake_env
 
 # (case, whom the signals go to, the signals): Ctrl-C in a terminal signals the whole process
 # group; a scheduler or `kill` signals Snakemake alone.
@@ -36,12 +36,6 @@ RERUN_CASES = {"Ctrl-C twice", "SIGINT, then SIGTERM"}
 # helpers.LONG_TRAININGS left running would take longer to finish by itself), and Snakemake's own.
 JOBS_END_S = 10
 SNAKEMAKE_END_S = 60
-
-
-def _env(cache: Path) -> dict:
-    env = dict(os.environ, SNAKEMAKE_OUTPUT_CACHE=str(cache))
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    return env
 
 
 def _alive(proc: psutil.Process) -> bool:
@@ -97,7 +91,7 @@ def _describe(pids: list[int]) -> list[str]:
 def _interrupt(case: str, target: str, signals: list, command: list[str], work: Path, cache: Path, log: Path):
     """Start the run, signal it once a training and an evaluation overlap, check every process ends."""
     with open(log, "w") as out:
-        run = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=_env(cache),
+        run = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=snakemake_env(cache),
                                start_new_session=True)
     deadline = time.monotonic() + 600
     try:

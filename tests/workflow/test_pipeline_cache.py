@@ -13,6 +13,7 @@ import sys
 import pytest
 
 from helpers import SMOKE_CONFIG, SMOKE_DATASETS, check_smoke_outputs, computed, copy_cache, restored, run_snakemake
+from tsd.__main__ import FIGURES as TSD_FIGURES
 
 
 @pytest.mark.slow
@@ -32,8 +33,7 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
     demos, stats, replay = f"{res}/demos.hdf5", f"{res}/demos.json", f"{res}/replay.json"
     digests = {f"{demos}.sha256"}
     saliency = {f"{res}/saliency.h5", f"{res}/saliency.h5.sha256", f"{res}/saliency.json", f"{res}/convergence.json",
-                *(f"figures/smoke/lift/tsd_{n}.{e}" for n in ("convergence", "trajectories", "entropy", "centripetal")
-                  for e in ("png", "pdf"))}
+                *(f"figures/smoke/lift/tsd_{n}.{e}" for n in ("convergence", *TSD_FIGURES) for e in ("png", "pdf"))}
     names = SMOKE_DATASETS
     datasets = {f"{res}/datasets/{n}.{e}" for n in names for e in ("hdf5", "hdf5.sha256", "json")}
     datasets.add(f"{res}/datasets/expansion.json")

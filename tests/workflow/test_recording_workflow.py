@@ -13,6 +13,7 @@ import pytest
 
 from helpers import (RECORDING_LENGTHS, SMOKE_CONFIG, SMOKE_DATASETS, computed, restored, run_snakemake,
                      write_synthetic_recording)
+from tsd.__main__ import FIGURES as TSD_FIGURES
 from tsdcore import lerobot_io
 from tsdpipe.datasets.registry import SLICED_DATASETS
 
@@ -40,11 +41,11 @@ def test_a_recording_gets_saliency_figures_datasets_and_a_frame_table_cached_by_
     res, figures = "results/smoke/recorded/arm", "figures/smoke/recorded/arm"
     saliency = {f"{res}/saliency.h5", f"{res}/saliency.h5.sha256", f"{res}/saliency.json"}
     convergence = {f"{res}/convergence.json", f"{figures}/tsd_convergence.png", f"{figures}/tsd_convergence.pdf"}
-    plots = {f"{figures}/tsd_{n}.{e}" for n in ("trajectories", "entropy", "centripetal") for e in ("png", "pdf")}
+    plots = {f"{figures}/tsd_{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")}
     datasets = {f"{res}/datasets/{n}{e}" for n in NAMES for e in ("", ".json")}
     assert computed(first) == saliency | convergence | plots | datasets
     assert {p.name for p in (work / figures).glob("tsd_*.png")} == {
-        f"tsd_{n}.png" for n in ("trajectories", "entropy", "centripetal", "convergence")}
+        f"tsd_{n}.png" for n in (*TSD_FIGURES, "convergence")}
     table = pd.read_csv(work / "results/smoke/tables/frames_recorded.csv").set_index("dataset")
     assert sorted(table.index) == sorted(NAMES) and set(table["task"]) == {"arm"}
     assert table.loc["B1", "frames"] == table.loc["B2", "frames"]

@@ -175,7 +175,7 @@ def main(argv=None) -> int:
     with_rate = pooled.pivot_table(index="dataset", columns="class", values="count", aggfunc="sum", fill_value=0)
     print(with_rate.reindex([n for n in names if n in with_rate.index]).to_string())
     for _, row in success.iterrows():
-        print(f"{row.dataset_a} - {row.dataset_b}: success {100 * row['diff']:+.1f} pp [{100 * row.ci_low:+.1f}, "
+        print(f"{row.dataset_a} - {row.dataset_b}: {row.metric} {100 * row['diff']:+.1f} pp [{100 * row.ci_low:+.1f}, "
               f"{100 * row.ci_high:+.1f}]")
     for _, row in phases.iterrows():
         print(f"{row.dataset_a} - {row.dataset_b}: failed after {row.stopped_after} {100 * row['diff']:+.1f} pp "

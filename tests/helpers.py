@@ -28,6 +28,7 @@ from PIL import Image
 from policy.config import PolicyConfig
 from tsdcore import lerobot_io, robomimic_io, sim
 from tsdcore.validate import validate_demo_file
+from tsdpipe.reports.comparisons import METRICS
 from tsdpipe.reports.tables import manifest_entry, read_failure_table
 
 
@@ -131,7 +132,9 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
         assert max(e["steps"] for e in outcomes["per_episode"]) <= SMOKE_EVAL_MAX_STEPS
     comparisons = pd.read_csv(res / "tables" / "comparisons.csv")
     pairs = [pair for pair in (["B2", "B1"], ["A3_expand_salient", "A3_expand_full"]) if set(pair) <= set(names)]
-    assert comparisons[["dataset_a", "dataset_b"]].values.tolist() == pairs
+    # every pair in both measures (every smoke evaluation records its phases)
+    assert comparisons[["dataset_a", "dataset_b", "metric"]].values.tolist() == [
+        [*pair, metric] for pair in pairs for metric in METRICS]
     assert ((comparisons["ci_low"] <= comparisons["diff"]) & (comparisons["diff"] <= comparisons["ci_high"])).all()
     failures = read_failure_table(res / "tables" / "failures.csv")
     assert sorted(failures["dataset"].unique()) == sorted(names)

@@ -225,6 +225,27 @@ def furthest_phase(task: str, first_steps: dict) -> str:
     return furthest
 
 
+def progress(task: str, phase, success: bool) -> float:
+    """Share of ``task``'s phases an episode completed: 1 for a success, else the furthest
+    phase's place in the order over the number of phases (0 for START; ``reached`` of Can's six
+    phases is 1/6). NaN where the episode recorded no phase (an evaluation made before phases
+    were recorded) and did not succeed.
+
+    A graded measure of the same episodes as success: two policies that fail as often, one
+    before reaching the object and one after lifting it, differ in progress and not in success.
+    """
+    names = phases_of(task)
+    if success:
+        return 1.0
+    if not isinstance(phase, str):
+        return float("nan")
+    if phase == START:
+        return 0.0
+    if phase not in names:
+        raise ValueError(f"{phase!r} is not a phase of {task!r}; its phases: {', '.join(names)}")
+    return (names.index(phase) + 1) / len(names)
+
+
 def hand_spread(positions: np.ndarray) -> float:
     """Largest distance (m) of any hand position in ``positions`` (steps, arms, 3) from that arm's mean."""
     positions = np.asarray(positions, dtype=float)

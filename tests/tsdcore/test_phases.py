@@ -44,6 +44,7 @@ def demo_phases(can):
 
 def test_the_scripted_demo_passes_every_phase_in_order(demo_phases):
     assert demo_phases["phase"] == "placed" and demo_phases["failure"] is None
+    assert phases.progress("can", demo_phases["phase"], True) == 1.0
     steps = [demo_phases["phase_steps"][name] for name in phases.PHASES["can"]]
     assert all(s is not None for s in steps) and steps == sorted(steps)
 
@@ -53,6 +54,7 @@ def test_a_demo_cut_before_its_grasp_stalls_after_reaching(can, demo_phases):
     outcome = _episode(env, demo, demo.actions[: demo_phases["phase_steps"]["grasped"] - 8])
     assert outcome["phase"] == "reached" and outcome["failure"] == "stalled"
     assert outcome["phase_steps"]["grasped"] is None
+    assert phases.progress("can", outcome["phase"], False) == pytest.approx(1 / 6)  # reached, of six
 
 
 def test_a_gripper_opened_in_mid_air_loses_the_can(can, demo_phases):
@@ -62,6 +64,7 @@ def test_a_gripper_opened_in_mid_air_loses_the_can(can, demo_phases):
     opened[:, 6] = -1.0  # open, hand still
     outcome = _episode(env, demo, np.concatenate([demo.actions[: lifted + 10], opened]))
     assert outcome["phase"] == "lifted" and outcome["failure"] == "lost"
+    assert phases.progress("can", outcome["phase"], False) == pytest.approx(3 / 6)
 
 
 def test_a_hand_that_keeps_moving_times_out_moving(can, demo_phases):
@@ -78,6 +81,15 @@ def test_zero_actions_stall_at_the_start(can):
     outcome = _episode(env, demo, np.zeros((0, 7)))
     assert outcome["phase"] == phases.START and outcome["failure"] == "stalled"
     assert outcome["hand_spread_m"] < 1e-3
+    assert phases.progress("can", outcome["phase"], False) == 0.0
+
+
+def test_progress_is_the_share_of_phases_completed():
+    assert [phases.progress("lift", p, False) for p in (phases.START, "reached", "grasped")] == [0, 1 / 3, 2 / 3]
+    assert phases.progress("lift", phases.START, True) == 1.0  # a success completed the task
+    assert np.isnan(phases.progress("can", None, False))  # recorded before phases were
+    with pytest.raises(ValueError, match="'over_bin' is not a phase of 'lift'"):
+        phases.progress("lift", "over_bin", False)
 
 
 def test_furthest_phase_is_the_end_of_the_first_unbroken_run():

@@ -87,10 +87,13 @@ def test_projection_from_a_pilot_predicts_the_interval_of_a_larger_experiment():
     assert projected == comparisons.projected_half_width(*pilot, 12, 150, repeats=10, n_bootstrap=1000)
 
 
-def _write_eval(path, dataset, train_seed, outcomes, eval_seed=0):
+def _write_eval(path, dataset, train_seed, outcomes, eval_seed=0, phases=None, task="can"):
+    """An evaluation file; ``phases`` (one per episode) are recorded where given."""
     per_episode = [{"episode": i, "env_seed": 10_000 + i, "success": bool(x), "steps": 5}
                    for i, x in enumerate(outcomes)]
-    path.write_text(json.dumps({"task": "can", "train_seed": train_seed, "eval_seed": eval_seed,
+    for entry, phase in zip(per_episode, phases or []):
+        entry.update(phase=phase, failure=None if entry["success"] else "stalled")
+    path.write_text(json.dumps({"task": task, "train_seed": train_seed, "eval_seed": eval_seed,
                                 "episodes": len(outcomes), "successes": int(sum(outcomes)),
                                 "success_rate": float(np.mean(outcomes)), "per_episode": per_episode,
                                 "tags": {"dataset": dataset}}))
@@ -104,16 +107,51 @@ def test_table_from_evaluation_files(tmp_path):
     paths.append(_write_eval(tmp_path / "A3.json", "A3", 0, rng.random(30) < 0.8))
     table = comparisons.comparison_table(reports.episode_rows(paths))
     assert list(table.columns) == comparisons.COLUMNS
-    assert table[["dataset_a", "dataset_b"]].values.tolist() == [["B2", "B3"], ["B2", "B1"]]
+    # no phase recorded: success rows only
+    assert table[["dataset_a", "dataset_b", "metric"]].values.tolist() == [["B2", "B3", "success"],
+                                                                           ["B2", "B1", "success"]]
     row = table.iloc[1]
     assert row.seeds == "3/3" and row.episodes == 30 and "hierarchical" in row.method
-    assert row["diff"] == pytest.approx(row.rate_a - row.rate_b)
+    assert row["diff"] == pytest.approx(row.mean_a - row.mean_b)
     assert row.ci_low < row["diff"] < row.ci_high
-    assert "B2 − B1" in comparisons.sentence(row)
+    assert "B2 − B1: success" in comparisons.sentence(table.iloc[[1]])
 
     out = tmp_path / "comparisons.csv"
     assert reports_cli.main(["comparisons", *map(str, paths), "--csv", str(out)]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out), table, check_dtype=False)
+    # a table written before the metric column is read as success rows
+    old = tmp_path / "old.csv"
+    table.drop(columns="metric").rename(columns={"mean_a": "rate_a", "mean_b": "rate_b"}).to_csv(old, index=False)
+    pd.testing.assert_frame_equal(comparisons.read_comparisons(old), pd.read_csv(out))
+
+
+def test_progress_separates_datasets_whose_success_ties(tmp_path):
+    """B2 and B3 succeed on the same 20 of 60 episodes; B3's failures mostly lift the can before
+    losing it, B2's mostly never reach it: success ties, progress resolves."""
+    rng = np.random.default_rng(5)
+    success = np.zeros(60, bool)
+    success[rng.choice(60, 20, replace=False)] = True
+    failed = np.flatnonzero(~success)
+
+    def phases_where(late_share, seed):
+        draw = np.random.default_rng(seed).random(len(failed)) < late_share
+        out = np.full(60, "placed", dtype=object)
+        out[failed] = np.where(draw, "lifted", "start")
+        return list(out)
+
+    paths = []
+    for s in range(3):
+        paths.append(_write_eval(tmp_path / f"B3_{s}.json", "B3", s, success, phases=phases_where(0.9, s)))
+        paths.append(_write_eval(tmp_path / f"B2_{s}.json", "B2", s, success, phases=phases_where(0.1, 10 + s)))
+    episodes = reports.episode_rows(paths)
+    assert set(episodes["progress"].round(6)) == {0.0, 0.5, 1.0}  # start, lifted (3 of Can's 6), success
+    table = comparisons.comparison_table(episodes).set_index("metric")
+    assert list(table.index) == list(comparisons.METRICS)
+    tie, graded = table.loc["success"], table.loc["progress"]
+    assert tie["diff"] == 0 and not tie.resolved
+    assert graded["diff"] < -0.2 and graded.ci_high < 0 and graded.resolved
+    line = comparisons.sentence(table.reset_index())
+    assert "success +0.0 pp" in line and "resolved by progress, B3 gets further than B2" in line
 
 
 def test_datasets_on_other_initial_states_are_refused(tmp_path):

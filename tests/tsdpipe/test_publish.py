@@ -71,14 +71,16 @@ def test_the_blocks_are_filled_from_the_tables_with_the_verdict_and_figures(run)
     assert "| task | B1 | B2 | B3 |" in text
     assert "| can | 49.2% [" in text and ", 3 seeds | 92.5% [" in text  # 59/120 and 111/120
     assert "results of commit abcdef0" in text and "evaluation seed 0, 40 episodes per policy" in text
-    assert "**can**: B2 − B3 -42.5 pp [" in text and "], resolved; B2 − B1 +0.8 pp [" in text
+    assert "**can**: In success, B2 − B3 -42.5 pp [" in text and "], resolved; B2 − B1 +0.8 pp [" in text
     assert "], not resolved: the TSD-condensed set is not shown better than the random set of the same size " \
            "and is below the full set" in text
-    assert "![paired differences of success](docs/figures/comparisons.png)" in text
+    # every failure lost the can after lifting it (3 of Can's 6 phases): progress halves the differences
+    assert "In progress through the phases, B2 − B3 -21." in text and "; B2 − B1 +0.4 pp [" in text
+    assert "![paired differences of success and progress](docs/figures/comparisons.png)" in text
 
     details = results_page.read_text()
     assert "#### can" in details and "| frames | 750 | 750 | 1000 |" in details
-    assert "B2 − B3: -42.5 pp" in details and "Failures (furthest phase reached" in details
+    assert "B2 − B3: success -42.5 pp" in details and "; progress -21." in details and "Failures (furthest phase reached" in details
     assert "![how episodes failed](figures/failures.png)" in details
     assert (run / "docs" / "figures" / "comparisons.png").read_bytes() == (run / "figures" / "comparisons.png").read_bytes()
 
@@ -117,7 +119,21 @@ def test_the_verdict_counts_only_resolved_differences(full, rand, expected):
 
     from tsdpipe.reports.publish import verdict
 
-    rows = [{"task": "can", "dataset_a": "B2", "dataset_b": b, "diff": d, "ci_low": lo, "ci_high": hi, "resolved": r}
-            for b, (d, lo, hi, r) in (("B3", full), ("B1", rand))]
+    rows = [{"task": "can", "dataset_a": "B2", "dataset_b": b, "metric": "success", "diff": d, "ci_low": lo,
+             "ci_high": hi, "resolved": r} for b, (d, lo, hi, r) in (("B3", full), ("B1", rand))]
     text = verdict("can", pd.DataFrame(rows))
-    assert expected in text and "level" not in text
+    assert expected in text and "level" not in text and "progress" not in text
+    # the same differences in progress add a second sentence of the same form
+    both = pd.DataFrame(rows + [{**row, "metric": "progress"} for row in rows])
+    text = verdict("can", both)
+    assert text.count(expected) == 2 and ". In progress through the phases, B2 − B3" in text
+
+
+def test_no_verdict_without_success_rows_of_both_comparisons():
+    import pandas as pd
+
+    from tsdpipe.reports.publish import verdict
+
+    rows = pd.DataFrame([{"task": "can", "dataset_a": "B2", "dataset_b": "B3", "metric": "success", "diff": 0.0,
+                          "ci_low": -0.1, "ci_high": 0.1, "resolved": False}])
+    assert "no verdict" in verdict("can", rows)

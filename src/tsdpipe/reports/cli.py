@@ -5,8 +5,8 @@ Verbs
 success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, successes,
           success_rate) from evaluation JSONs (``python -m policy evaluate --tag dataset=... ``);
           ``seed`` is the training seed
-comparisons  results/tables/comparisons.csv: paired differences between datasets
-          (:mod:`tsdpipe.reports.comparisons`)
+comparisons  results/tables/comparisons.csv: paired differences between datasets in success
+          and in progress through the phases (:mod:`tsdpipe.reports.comparisons`)
 failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
           and how) and failure_comparisons.csv (paired differences of those shares;
           :mod:`tsdpipe.reports.failures`)
@@ -33,14 +33,14 @@ from typing import Sequence
 import pandas as pd
 
 from tsdcore.phases import PHASES
-from tsdpipe.reports.comparisons import comparison_table
+from tsdpipe.reports.comparisons import comparison_table, read_comparisons
 from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes
 from tsdpipe.reports.tables import (episode_rows, git_version, manifest_entry, pooled_success, read_failure_table,
                                     success_rows, summary_markdown)
 
 
 def _cmd_summary(args: argparse.Namespace) -> None:
-    comparisons = pd.read_csv(args.comparisons) if args.comparisons else None
+    comparisons = read_comparisons(args.comparisons) if args.comparisons else None
     failure_comparisons = pd.read_csv(args.failure_comparisons) if args.failure_comparisons else None
     text = summary_markdown(pd.read_csv(args.frames), pd.read_csv(args.success), comparisons,
                             read_failure_table(args.failures) if args.failures else None, failure_comparisons)
@@ -60,7 +60,7 @@ def _cmd_figures(args: argparse.Namespace) -> None:
     figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
                                       "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
                  args.expansion)
-    figures.save(figures.comparison_forest(pd.read_csv(args.comparisons)), args.forest)
+    figures.save(figures.comparison_forest(read_comparisons(args.comparisons)), args.forest)
     failures = pooled_classes(read_failure_table(args.failures))
     figures.save(figures.failure_bars(failures, PHASES), args.failure_bars)
 

@@ -1,4 +1,5 @@
-"""Paired differences of success rate between datasets, with intervals over seeds and episodes.
+"""Paired differences between datasets, in success and in progress through the task's phases,
+with intervals over seeds and episodes.
 
 The question of the paper is a comparison ("condensed B2 is as good as full B3 and better than
 random B1"), so the tables report differences with their uncertainty, not only rates side by
@@ -6,18 +7,25 @@ side. Every policy of a task is evaluated on the same initial states (episode ``
 evaluation seed), so two datasets' outcomes on episode ``i`` are paired: a hard initial state is
 hard for both, and the difference is measured more precisely than two separate rates allow.
 
-Method: a two-level (hierarchical) bootstrap of the pooled-rate difference. One replicate draws
+Two measures of the same episodes (:data:`METRICS`): *success* (0 or 1) and *progress*, the
+share of the task's phases the episode completed (:func:`tsdcore.phases.progress`: 1 for a
+success, 1/6 for a Can episode that reached the can and no more). Progress is graded, so it
+separates policies that fail equally often at different phases; it weighs every phase alike,
+whatever its difficulty.
+
+Method: a two-level (hierarchical) bootstrap of the pooled-mean difference. One replicate draws
 the training seeds of each dataset with replacement (independently: seeds of two datasets are
 separate trainings), and the evaluation episodes with replacement, the same episode draw for both
-datasets (the pairing); the replicate's difference is that of the two pooled rates over the drawn
+datasets (the pairing); the replicate's difference is that of the two pooled means over the drawn
 seeds and episodes. The 95% interval is the 2.5 and 97.5 percentiles of 10 000 replicates from a
-fixed generator (the same table gives the same interval). Seed variation is covered only where a
-dataset has several seeds: with one seed on both sides the ``method`` column says so and the
-interval covers episode sampling alone. With three seeds the seed level is resampled from three
-values, which understates a large between-seed spread. Coverage of the true difference, measured
-on simulated experiments (3 seeds x 150 shared episodes, logistic success with per-seed offsets
-of standard deviation 0.15 / 0.5 / 1.0 logits, 300 experiments each): 98-100% / 93% / 87% for the
-nominal 95%; tests/tsdpipe/test_comparisons.py checks the first case.
+fixed generator (the same table gives the same interval; both measures use the same draws). Seed
+variation is covered only where a dataset has several seeds: with one seed on both sides the
+``method`` column says so and the interval covers episode sampling alone. With three seeds the
+seed level is resampled from three values, which understates a large between-seed spread.
+Coverage of the true difference in success, measured on simulated experiments (3 seeds x 150
+shared episodes, logistic success with per-seed offsets of standard deviation 0.15 / 0.5 / 1.0
+logits, 300 experiments each): 98-100% / 93% / 87% for the nominal 95%;
+tests/tsdpipe/test_comparisons.py checks the first case.
 """
 
 from __future__ import annotations
@@ -32,31 +40,37 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("B2", "B3"), ("B2", "B1"), ("A2", "A3"), ("A2", "A1"),
     ("B2_no_agile", "B2"), ("B2_no_precise", "B2"), ("A3_expand_salient", "A3_expand_full"),
 )
-COLUMNS = ["task", "dataset_a", "dataset_b", "seeds", "episodes", "rate_a", "rate_b", "diff",
+# The per-episode measures compared (columns of tsdpipe.reports.tables.episode_rows), in table order.
+METRICS: tuple[str, ...] = ("success", "progress")
+# mean_a / mean_b: the pooled mean of the metric (the success rate, or the mean progress).
+COLUMNS = ["task", "dataset_a", "dataset_b", "metric", "seeds", "episodes", "mean_a", "mean_b", "diff",
            "ci_low", "ci_high", "resolved", "method"]
 N_BOOTSTRAP = 10_000
 BOOTSTRAP_SEED = 0
 
 
-def outcome_matrix(episodes: pd.DataFrame) -> np.ndarray:
-    """(seeds, episodes) 0/1 outcomes of one (task, dataset), episodes in index order.
+def outcome_matrix(episodes: pd.DataFrame, metric: str = "success") -> np.ndarray:
+    """(seeds, episodes) values of ``metric`` for one (task, dataset), episodes in index order.
 
-    ``episodes`` has columns ``seed``, ``episode``, ``success``; every seed must have run the
-    same episodes (ValueError otherwise).
+    ``episodes`` has columns ``seed``, ``episode`` and ``metric``; every seed must have run the
+    same episodes (ValueError otherwise). A NaN value (progress of an episode recorded without
+    its phase) stays NaN.
     """
-    table = episodes.pivot(index="seed", columns="episode", values="success")
-    if table.isna().any().any():
+    table = episodes.pivot(index="seed", columns="episode", values=metric)
+    ran = episodes.pivot(index="seed", columns="episode", values="episode")
+    if ran.isna().any().any():
         raise ValueError("seeds of one dataset were evaluated on different episodes")
     return table.to_numpy(dtype=float)
 
 
 def paired_bootstrap(a: np.ndarray, b: np.ndarray, n_bootstrap: int = N_BOOTSTRAP,
                      seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
-    """Difference of pooled success rates ``a - b`` and its 95% hierarchical-bootstrap interval.
+    """Difference of pooled means ``a - b`` and its 95% hierarchical-bootstrap interval.
 
     Parameters
     ----------
-    a, b : (seeds, episodes) 0/1 outcomes; column ``j`` of both is the same initial state.
+    a, b : (seeds, episodes) per-episode values (success 0/1, or progress in [0, 1]); column ``j``
+        of both is the same initial state.
     n_bootstrap : replicates.
     seed : seed of the replicate draws.
 
@@ -83,7 +97,7 @@ def _paired_outcomes(a, b) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _pooled(outcomes: np.ndarray, weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Pooled rate per replicate over seeds drawn with replacement and weighted episodes."""
+    """Pooled mean per replicate over seeds drawn with replacement and weighted episodes."""
     n_seeds, n_episodes = outcomes.shape
     per_seed = weights @ outcomes.T / n_episodes  # (replicates, seeds)
     drawn = rng.integers(0, n_seeds, size=(len(weights), n_seeds))
@@ -135,11 +149,13 @@ def method_name(seeds_a: int, seeds_b: int) -> str:
 
 
 def comparison_table(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS) -> pd.DataFrame:
-    """One row per (task, pair) whose two datasets are both in ``episodes``.
+    """One row per (task, pair, metric) whose two datasets are both in ``episodes``.
 
-    ``episodes`` has columns ``task, dataset, seed, eval_seed, episode, success``. Both
-    datasets of a pair must have been evaluated on the same evaluation seed and episodes
-    (ValueError naming them otherwise).
+    ``episodes`` has columns ``task, dataset, seed, eval_seed, episode`` and every metric of
+    :data:`METRICS` (:func:`tsdpipe.reports.tables.episode_rows`). Both datasets of a pair must
+    have been evaluated on the same evaluation seed and episodes (ValueError naming them
+    otherwise). A pair has no progress row where either side has an episode without a recorded
+    phase (its progress is NaN).
     """
     rows = []
     for task in sorted(episodes["task"].unique()):
@@ -154,21 +170,52 @@ def comparison_table(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = 
             if not same:
                 raise ValueError(f"{task}: {name_a} and {name_b} were not evaluated on the same evaluation "
                                  f"seed and episodes, so they cannot be compared episode by episode")
-            a, b = outcome_matrix(side_a), outcome_matrix(side_b)
-            diff, low, high = paired_bootstrap(a, b)
-            rows.append({"task": task, "dataset_a": name_a, "dataset_b": name_b,
-                         "seeds": f"{a.shape[0]}/{b.shape[0]}", "episodes": a.shape[1],
-                         "rate_a": a.mean(), "rate_b": b.mean(), "diff": diff, "ci_low": low, "ci_high": high,
-                         "resolved": bool(low > 0 or high < 0), "method": method_name(a.shape[0], b.shape[0])})
+            for metric in METRICS:
+                a, b = outcome_matrix(side_a, metric), outcome_matrix(side_b, metric)
+                if np.isnan(a).any() or np.isnan(b).any():
+                    continue
+                diff, low, high = paired_bootstrap(a, b)
+                rows.append({"task": task, "dataset_a": name_a, "dataset_b": name_b, "metric": metric,
+                             "seeds": f"{a.shape[0]}/{b.shape[0]}", "episodes": a.shape[1],
+                             "mean_a": a.mean(), "mean_b": b.mean(), "diff": diff, "ci_low": low, "ci_high": high,
+                             "resolved": bool(low > 0 or high < 0), "method": method_name(a.shape[0], b.shape[0])})
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
-def sentence(row) -> str:
-    """One line of the summary on one comparison."""
+def read_comparisons(path) -> pd.DataFrame:
+    """comparisons.csv as written; a table written before progress was compared (no ``metric``
+    column) is read as success rows."""
+    table = pd.read_csv(path)
+    if "metric" not in table.columns:
+        table = table.rename(columns={"rate_a": "mean_a", "rate_b": "mean_b"})
+        table.insert(3, "metric", "success")
+    return table
+
+
+def _difference(row) -> str:
     pp = lambda x: f"{100 * x:+.1f}"  # noqa: E731
-    head = (f"{row.dataset_a} − {row.dataset_b}: {pp(row['diff'])} pp, 95% interval [{pp(row.ci_low)}, "
-            f"{pp(row.ci_high)}] (seeds {row.seeds}, {row.episodes} shared episodes)")
-    if not row.resolved:
-        return f"{head}: not resolved, the interval contains 0."
-    better, worse = (row.dataset_a, row.dataset_b) if row["diff"] > 0 else (row.dataset_b, row.dataset_a)
-    return f"{head}: resolved, {better} succeeds more often than {worse}."
+    state = "resolved" if row.resolved else "not resolved"
+    return f"{row.metric} {pp(row['diff'])} pp [{pp(row.ci_low)}, {pp(row.ci_high)}], {state}"
+
+
+def sentence(rows: pd.DataFrame) -> str:
+    """One line of the summary on one comparison: its rows of every metric (same task and pair),
+    each difference with its interval, and which of the measures resolve it."""
+    first = rows.iloc[0]
+    head = (f"{first.dataset_a} − {first.dataset_b}: " + "; ".join(_difference(r) for _, r in rows.iterrows())
+            + f" (95% intervals; seeds {first.seeds}, {first.episodes} shared episodes)")
+    resolved = rows[rows["resolved"]]
+    if resolved.empty:
+        return f"{head}: resolved by neither measure." if len(rows) > 1 else f"{head}: not resolved."
+    parts = []
+    for _, row in resolved.iterrows():
+        better, worse = (row.dataset_a, row.dataset_b) if row["diff"] > 0 else (row.dataset_b, row.dataset_a)
+        parts.append(f"{better} {'succeeds more often' if row.metric == 'success' else 'gets further'} than {worse}")
+    which = " and ".join(resolved["metric"]) if len(resolved) < len(rows) or len(rows) == 1 else "both measures"
+    return f"{head}: resolved by {which}, " + " and ".join(parts) + "."
+
+
+def sentences(comparisons: pd.DataFrame) -> list[str]:
+    """:func:`sentence` of every (task, pair) of ``comparisons``, in table order."""
+    keys = ["task", "dataset_a", "dataset_b"]
+    return [sentence(rows) for _, rows in comparisons.groupby(keys, sort=False)]

@@ -117,36 +117,46 @@ def dataset_bars(pooled: pd.DataFrame, names, title: str):
 
 
 
+# Marker and vertical offset of each measure in comparison_forest (tsdpipe.reports.comparisons.METRICS).
+METRIC_STYLE = {"success": ("o", -0.17), "progress": ("s", 0.17)}
+
+
 def comparison_forest(comparisons: pd.DataFrame):
-    """Paired differences (percentage points, 95% interval) per comparison, one panel per task.
+    """Paired differences (percentage points, 95% interval) per comparison, one panel per task:
+    success (circles) and progress through the phases (squares) side by side.
 
     ``comparisons`` is the table of :func:`tsdpipe.reports.comparisons.comparison_table`; a point is
     filled where the interval excludes 0 (resolved) and hollow where it does not.
     """
     tasks = sorted(comparisons["task"].unique()) or ["(no comparisons)"]
     labels = list(dict.fromkeys(f"{a} − {b}" for a, b in zip(comparisons["dataset_a"], comparisons["dataset_b"])))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.0, 4.6 * len(tasks)), 0.45 * max(3, len(labels)) + 1.6),
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.0, 4.6 * len(tasks)), 0.55 * max(3, len(labels)) + 1.9),
                              squeeze=False, sharey=True)
     for ax, task in zip(axes[0], tasks):
         rows = comparisons[comparisons["task"] == task]
         for _, row in rows.iterrows():
-            y = labels.index(f"{row['dataset_a']} − {row['dataset_b']}")
+            marker, offset = METRIC_STYLE[row["metric"]]
+            y = labels.index(f"{row['dataset_a']} − {row['dataset_b']}") + offset
             colour = DATASET_STYLE.get(row["dataset_a"], ("gray", "o"))[0]
             ax.errorbar(100 * row["diff"], y, xerr=[[100 * (row["diff"] - row["ci_low"])],
                                                     [100 * (row["ci_high"] - row["diff"])]],
-                        fmt="o", color=colour, mfc=colour if row["resolved"] else "white", capsize=3, ms=7)
+                        fmt=marker, color=colour, mfc=colour if row["resolved"] else "white", capsize=3, ms=6)
         ax.axvline(0, color="black", lw=0.8)
         # at least +-10 pp, so that a degenerate interval is not drawn on a +-0.05 pp axis
         span = max([10.0, *(100 * rows[["ci_low", "ci_high"]].abs().to_numpy().ravel() + 5)])
         ax.set_xlim(-span, span)
         ax.set_yticks(range(len(labels)), labels)
         ax.set_ylim(len(labels) - 0.5, -0.5)
-        ax.set_xlabel("difference in success (percentage points)")
+        ax.set_xlabel("difference (percentage points)")
         ax.set_title(task)
         ax.grid(alpha=0.3, axis="x")
+    handles = [plt.Line2D([], [], color="#495057", marker=marker, ls="", mfc="white", label=label)
+               for marker, label in ((METRIC_STYLE["success"][0], "success"),
+                                     (METRIC_STYLE["progress"][0], "progress (share of phases completed)"))]
+    fig.legend(handles=handles, loc="lower center", ncol=2, frameon=False, fontsize=8, borderaxespad=0.2)
     fig.suptitle("Paired comparisons, a − b\n(95% bootstrap intervals over seeds and episodes; filled = excludes 0)",
                  fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
 
 

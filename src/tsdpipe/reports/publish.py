@@ -33,6 +33,7 @@ from pathlib import Path
 import pandas as pd
 
 from tsdpipe.datasets.registry import DATASETS
+from tsdpipe.reports.comparisons import read_comparisons
 from tsdpipe.reports.tables import pooled_success, read_failure_table, summary_markdown
 
 BLOCKS = ("glance", "details")
@@ -52,30 +53,43 @@ def _difference(row, a: str, b: str) -> str:
     return f"{a} − {b} {_pp(row['diff'])} pp [{_pp(row.ci_low)}, {_pp(row.ci_high)}], {state}"
 
 
+def _claim(full, rand) -> str:
+    """What the rows of B2 − B3 (``full``) and B2 − B1 (``rand``) of one measure say of the
+    paper's claim; only resolved differences count."""
+    below_full = bool(full.resolved and full["diff"] < 0)
+    if rand.resolved and rand["diff"] < 0:
+        return ("the TSD-condensed set is worse than the random set of the same size: the paper's "
+                "claim (condensed ≈ full > random) is not reproduced")
+    if not (rand.resolved and rand["diff"] > 0):
+        return ("the TSD-condensed set is not shown better than the random set of the same size"
+                + (" and is below the full set" if below_full else "")
+                + ": the claim's \"better than random\" is not reproduced")
+    if below_full:
+        return ("the TSD-condensed set beats the random one but is below the full set: half the "
+                "claim holds")
+    return ("the TSD-condensed set beats the random one and is not resolved from the full set: the "
+            "claim holds at this resolution")
+
+
 def verdict(task: str, comparisons: pd.DataFrame) -> str:
-    """One sentence on the paper's claim (condensed B2 ≈ full B3 > random B1) for ``task``.
+    """One sentence on the paper's claim (condensed B2 ≈ full B3 > random B1) for ``task``, in
+    success, then in progress through the phases where the table has it.
 
     Only resolved differences (intervals that exclude 0) count as evidence either way; an interval
     containing 0 is reported as not resolved, never as "level".
     """
-    rows = comparisons[comparisons["task"] == task].set_index(["dataset_a", "dataset_b"])
-    if ("B2", "B3") not in rows.index or ("B2", "B1") not in rows.index:
+    of_task = comparisons[comparisons["task"] == task]
+    parts = []
+    for measure, words in (("success", "In success"), ("progress", "In progress through the phases")):
+        rows = of_task[of_task["metric"] == measure].set_index(["dataset_a", "dataset_b"])
+        if ("B2", "B3") not in rows.index or ("B2", "B1") not in rows.index:
+            continue
+        full, rand = rows.loc[("B2", "B3")], rows.loc[("B2", "B1")]
+        parts.append(f"{words}, {_difference(full, 'B2', 'B3')}; {_difference(rand, 'B2', 'B1')}: "
+                     f"{_claim(full, rand)}.")
+    if not parts or not parts[0].startswith("In success"):
         return f"**{task}**: B1, B2 and B3 were not all trained; no verdict."
-    full, rand = rows.loc[("B2", "B3")], rows.loc[("B2", "B1")]
-    below_full = bool(full.resolved and full["diff"] < 0)
-    if rand.resolved and rand["diff"] < 0:
-        claim = ("the TSD-condensed set is worse than the random set of the same size: the paper's claim "
-                 "(condensed ≈ full > random) is not reproduced")
-    elif not (rand.resolved and rand["diff"] > 0):
-        claim = ("the TSD-condensed set is not shown better than the random set of the same size"
-                 + (" and is below the full set" if below_full else "")
-                 + ": the claim's \"better than random\" is not reproduced")
-    elif below_full:
-        claim = "the TSD-condensed set beats the random one but is below the full set: half the claim holds"
-    else:
-        claim = ("the TSD-condensed set beats the random one and is not resolved from the full set: the claim "
-                 "holds at this resolution")
-    return f"**{task}**: {_difference(full, 'B2', 'B3')}; {_difference(rand, 'B2', 'B1')}: {claim}."
+    return f"**{task}**: " + " ".join(parts)
 
 
 def glance_table(success: pd.DataFrame) -> list[str]:
@@ -113,7 +127,7 @@ def read_run(results: Path) -> dict:
     tables = results / "tables"
     manifest_path = results / "manifest.json"
     return {"frames": pd.read_csv(tables / "frames.csv"), "success": pd.read_csv(tables / "success.csv"),
-            "comparisons": pd.read_csv(tables / "comparisons.csv"),
+            "comparisons": read_comparisons(tables / "comparisons.csv"),
             "failures": read_failure_table(tables / "failures.csv"),
             "failure_comparisons": pd.read_csv(tables / "failure_comparisons.csv"),
             "manifest": json.loads(manifest_path.read_text()) if manifest_path.exists() else None}
@@ -126,7 +140,7 @@ def blocks(run: dict, figure_link: str) -> dict[str, str]:
     note = provenance(run["manifest"], success)
     glance = [note, "", *glance_table(success), ""]
     glance += [f"- {verdict(task, comparisons)}" for task in sorted(success["task"].unique())]
-    glance += ["", f"![paired differences of success]({figure_link}/{FIGURES['glance']})"]
+    glance += ["", f"![paired differences of success and progress]({figure_link}/{FIGURES['glance']})"]
     summary = summary_markdown(run["frames"], success, comparisons, run["failures"], run["failure_comparisons"])
     summary = re.sub(r"^# Summary\n\n", "", summary).replace("\n## ", "\n#### ")
     details = [note, "", summary.strip(), "", f"![how episodes failed]({figure_link}/{FIGURES['details']})"]

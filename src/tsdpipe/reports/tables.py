@@ -18,7 +18,8 @@ from typing import Sequence
 import pandas as pd
 
 from tsdcore.cli_util import read_json
-from tsdpipe.reports.comparisons import sentence
+from tsdcore.phases import progress
+from tsdpipe.reports.comparisons import sentences
 from tsdpipe.reports.failures import task_paragraph
 from tsdpipe.datasets.registry import DATASETS, sort_by_dataset
 
@@ -50,20 +51,24 @@ def success_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     return sort_by_dataset(table, ["task", "dataset", "seed"]).reset_index(drop=True)
 
 
-EPISODE_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episode", "success", "phase", "failure"]
+EPISODE_COLUMNS = ["task", "dataset", "seed", "eval_seed", "episode", "success", "progress", "phase", "failure"]
 
 
 def episode_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
     """One row per evaluation episode: task, dataset, seed (training), eval_seed, episode, success,
-    furthest phase and failure class (None where the evaluation did not record them)."""
+    progress (the share of the task's phases completed, :func:`tsdcore.phases.progress`; NaN
+    where no phase was recorded), furthest phase and failure class (None where the evaluation
+    did not record them)."""
     rows = []
     for path in paths:
         summary = read_evaluation(path)
         for entry in summary["per_episode"]:
+            success, phase = bool(entry["success"]), entry.get("phase")
             rows.append({"task": summary["task"], "dataset": summary["tags"]["dataset"],
                          "seed": int(summary["train_seed"]), "eval_seed": int(summary["eval_seed"]),
-                         "episode": int(entry["episode"]), "success": bool(entry["success"]),
-                         "phase": entry.get("phase"), "failure": entry.get("failure")})
+                         "episode": int(entry["episode"]), "success": success,
+                         "progress": progress(summary["task"], phase, success),
+                         "phase": phase, "failure": entry.get("failure")})
     return pd.DataFrame(rows, columns=EPISODE_COLUMNS)
 
 
@@ -112,9 +117,10 @@ def summary_markdown(frames: pd.DataFrame, success: pd.DataFrame, comparisons: p
                 cells.append("–")
         lines += ["| success | " + " | ".join(cells) + " |", ""]
         if comparisons is not None and (comparisons["task"] == task).any():
-            lines += ["Paired comparisons (difference of pooled success, 95% hierarchical-bootstrap interval "
-                      "over seeds and shared episodes; `tables/comparisons.csv`):", ""]
-            lines += [f"- {sentence(row)}" for _, row in comparisons[comparisons["task"] == task].iterrows()]
+            lines += ["Paired comparisons (difference of pooled success and of mean progress, the share of "
+                      "the task's phases completed; 95% hierarchical-bootstrap intervals over seeds and shared "
+                      "episodes; `tables/comparisons.csv`):", ""]
+            lines += [f"- {line}" for line in sentences(comparisons[comparisons["task"] == task])]
             lines.append("")
         if failures is not None and (failures["task"] == task).any():
             lines += [task_paragraph(task, failures, failure_comparisons), ""]

@@ -20,6 +20,7 @@ policy:
   datasets: [A1, A2, A3, B1, B2, B3]
   tasks:
     can: {params: {train_steps: 10000}}
+    square: {params: {train_steps: 5000}}  # when asked for: the best Square point of the recipe study
   seeds: [0]
   seeds_by_dataset: {B1: [0, 1, 2], B2: [0, 1, 2], B3: [0, 1, 2]}
   episodes: 50

@@ -1,4 +1,4 @@
-"""What the kept frames carry against how a condensed set is built: Can's B1 and B2 in two layouts.
+"""What the kept frames carry against how a condensed set is built: Can's B1 and B2 in every layout.
 
 A pipeline run's B2 and B1 store every kept run of frames as its own demo (``datasets.layout:
 segments``), so each run's windows stop at its ends. This study separates that cutting from the
@@ -8,7 +8,11 @@ frames dropped, with arms built from the run's own demos and TSD masks:
 - ``B3_cut``: B3 cut at B2's segment boundaries, every frame kept (the cost of cutting alone);
 - ``B2_whole``, ``B1_whole``: B2's and B1's kept frames with ``datasets.layout: whole_demos``
   (every demo stored whole, only the kept frames anchor a training window: the same number of
-  trajectories, fewer frames).
+  trajectories, fewer frames);
+- ``B2_joined``, ``B1_joined``: the same kept frames with ``datasets.layout: joined`` (each demo's
+  kept frames joined into one shorter trajectory, windows across the joins);
+- ``B2_decimated_whole``, ``B2_decimated_joined``: B2 with ``datasets.transitional: decimated``
+  (every transit thinned evenly to the budget) in those two layouts.
 
 Every arm is trained with the pipeline's recipe and ``--seeds`` training seeds and evaluated on
 the same ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed) by
@@ -33,8 +37,19 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-ARMS = ("B3", "B2", "B1", "B3_cut", "B2_whole", "B1_whole")
-PAIRS = "B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_whole:B3"
+# Arms rebuilt from the run's demos and masks: arm -> (dataset, settings changed from the run's).
+REBUILT = {
+    "B2_whole": ("B2", {"layout": "whole_demos"}),
+    "B1_whole": ("B1", {"layout": "whole_demos"}),
+    "B2_joined": ("B2", {"layout": "joined"}),
+    "B1_joined": ("B1", {"layout": "joined"}),
+    "B2_decimated_whole": ("B2", {"layout": "whole_demos", "transitional": "decimated"}),
+    "B2_decimated_joined": ("B2", {"layout": "joined", "transitional": "decimated"}),
+}
+ARMS = ("B3", "B2", "B1", "B3_cut", *REBUILT)
+PAIRS = ("B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_whole:B3,"
+         "B2_joined:B3,B2_joined:B1_joined,B2_decimated_whole:B3,B2_decimated_whole:B1_whole,"
+         "B2_decimated_joined:B3,B2_decimated_joined:B1_joined")
 
 
 def pipeline_params(results: Path):
@@ -75,8 +90,9 @@ def build_cut_full(demo_file: Path, saliency: Path, out: Path, params) -> dict:
                           file_attrs={"dataset": "B3_cut"})
 
 
-def build_arms(results: Path, task: str, work: Path) -> dict[str, Path]:
-    """Every arm's dataset file: the run's own, or built into ``work`` (reused when there)."""
+def build_arms(results: Path, task: str, work: Path, arms) -> dict[str, Path]:
+    """The dataset file of every arm of ``arms``: the run's own, or built into ``work`` (reused
+    when there)."""
     from tsdpipe.datasets.build import build
 
     source = results / task
@@ -94,16 +110,16 @@ def build_arms(results: Path, task: str, work: Path) -> dict[str, Path]:
                              f"{recorded['segments']}: not the run's settings")
         check.unlink()
     rows = {}
-    whole = dataclasses.replace(params, layout="whole_demos")
-    for name in ("B2", "B1"):
-        paths[f"{name}_whole"] = work / f"{name}_whole.hdf5"
-        if not paths[f"{name}_whole"].is_file():
-            rows[f"{name}_whole"] = build(demos, saliency, name, paths[f"{name}_whole"], whole)
+    for arm, (name, changes) in REBUILT.items():
+        paths[arm] = work / f"{arm}.hdf5"
+        if arm in arms and not paths[arm].is_file():
+            rows[arm] = build(demos, saliency, name, paths[arm], dataclasses.replace(params, **changes))
     paths["B3_cut"] = work / "B3_cut.hdf5"
-    if not paths["B3_cut"].is_file():
+    if "B3_cut" in arms and not paths["B3_cut"].is_file():
         rows["B3_cut"] = build_cut_full(demos, saliency, paths["B3_cut"], params)
     for name, row in rows.items():
-        print(f"{name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames", flush=True)
+        print(f"{name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames "
+              f"({row['frames_read']} read by training windows)", flush=True)
     return paths
 
 
@@ -125,7 +141,7 @@ def main(argv=None) -> int:
         parser.error(f"unknown arm {unknown[0]!r}; known: {', '.join(ARMS)}")
     import failure_study
 
-    paths = build_arms(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms")
+    paths = build_arms(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms", arms)
     pairs = ",".join(p for p in args.pairs.split(",") if p and set(p.split(":")) <= set(arms))
     forwarded = ["--task", args.task, "--data", str(paths["B3"]), "--variants", "", "--seeds", args.seeds,
                  "--episodes", str(args.episodes), "--eval-seed", str(args.eval_seed),

@@ -12,6 +12,11 @@ An episode stored with ``train_anchors`` (a condensed dataset kept as whole demo
 the windows whose anchor, their last observation (``start + pad_before``), is an anchor frame;
 the others serve as context and action targets only. Those without any such window are counted
 in ``n_unanchored_episodes``.
+
+An episode stored with ``source_frames`` (a condensed dataset's kept frames joined into one demo)
+is one episode like any other: windows run across its joins, their observation history and
+action targets joining frames that were not consecutive in the source. ``summary()`` counts those
+windows (``windows_across_joins``).
 """
 
 from __future__ import annotations
@@ -58,7 +63,7 @@ class SequenceDataset:
         self.env_args = robomimic_io.read_env_args(path)
         wanted = set(demo_names) if demo_names is not None else None
 
-        obs_parts, act_parts, lengths, names, anchors = [], [], [], [], []
+        obs_parts, act_parts, lengths, names, anchors, joins = [], [], [], [], [], []
         self.key_dims: dict[str, int] = {}
         self.n_empty_episodes = 0
         for name, demo in robomimic_io.iter_demos(path):
@@ -83,6 +88,7 @@ class SequenceDataset:
             lengths.append(demo.num_samples)
             names.append(name)
             anchors.append(demo.train_anchors)
+            joins.append(demo.joins())
         if not lengths:
             raise ValueError(f"{self.path}: no non-empty demos to train on")
         self.demo_names = names
@@ -91,6 +97,7 @@ class SequenceDataset:
         self.episode_lengths = np.asarray(lengths, dtype=np.int64)
         self.episode_starts = np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]).astype(np.int64)
         self.windows, self.n_short_episodes, self.n_unanchored_episodes = self._make_windows(anchors)
+        self.joins = np.concatenate(joins)
         self._torch_cache: dict = {}
 
     # ------------------------------------------------------------------ windows
@@ -131,6 +138,17 @@ class SequenceDataset:
         if not rows:
             raise ValueError(f"{self.path}: no training window is anchored at a train_anchors frame")
         return np.concatenate(rows, axis=0), short, unanchored
+
+    def windows_across_joins(self) -> int:
+        """Windows whose frames (padding aside) include a join: two frames not consecutive in the
+        source demo (:meth:`tsdcore.robomimic_io.Demo.joins`)."""
+        if not self.joins.any():
+            return 0
+        before = np.concatenate([[0], np.cumsum(self.joins)])  # joins before global frame i
+        start, length, rel = self.windows.T
+        first = start + np.maximum(rel, 0)
+        last = start + np.minimum(rel + self.horizon - 1, length - 1)
+        return int(np.count_nonzero(before[last] - before[first] > 0))
 
     def frame_indices(self, window_ids: np.ndarray) -> np.ndarray:
         """(B, horizon) global frame indices of windows, edges repeated."""
@@ -178,6 +196,7 @@ class SequenceDataset:
             "windows": int(len(self.windows)),
             "short_episodes": int(self.n_short_episodes),
             "unanchored_episodes": int(self.n_unanchored_episodes),
+            "windows_across_joins": self.windows_across_joins(),
             "empty_episodes": int(self.n_empty_episodes),
             "obs_keys": self.obs_keys,
             "obs_dim": self.obs_dim,

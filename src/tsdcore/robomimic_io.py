@@ -51,6 +51,9 @@ class Demo:
     train_anchors : (T,) bool array or None. Where given (``data/<demo>/train_anchors``), only
         these frames may anchor a training window (be its last observation): a condensed dataset
         stored as whole demos (``datasets.layout: whole_demos``). None: every frame may.
+    source_frames : (T,) int array or None. Where given (``data/<demo>/source_frames``), the frame
+        of the source demo each frame is (a condensed dataset whose kept frames are joined,
+        ``datasets.layout: joined``); a join is where it steps by more than 1.
     """
 
     actions: np.ndarray
@@ -62,10 +65,19 @@ class Demo:
     model_file: str = ""
     attrs: dict = field(default_factory=dict)
     train_anchors: np.ndarray | None = None
+    source_frames: np.ndarray | None = None
 
     @property
     def num_samples(self) -> int:
         return int(len(self.actions))
+
+    def joins(self) -> np.ndarray:
+        """(T,) bool: True at a frame whose successor is not the next frame of the source demo
+        (never for a demo without ``source_frames``)."""
+        out = np.zeros(self.num_samples, dtype=bool)
+        if self.source_frames is not None and self.num_samples > 1:
+            out[:-1] = np.diff(np.asarray(self.source_frames, dtype=np.int64)) != 1
+        return out
 
 
 def open_file(path: str | Path, mode: str = "r") -> h5py.File:
@@ -142,6 +154,7 @@ def read_demo(f: h5py.File, name: str, obs_keys: Sequence[str] | None = None) ->
         model_file=str(g.attrs.get("model_file", "")),
         attrs=attrs,
         train_anchors=g["train_anchors"][()].astype(bool) if "train_anchors" in g else None,
+        source_frames=g["source_frames"][()].astype(np.int64) if "source_frames" in g else None,
     )
 
 
@@ -176,6 +189,11 @@ def _write_demo(group: h5py.Group, demo: Demo) -> None:
         if anchors.shape != (demo.num_samples,):
             raise ValueError(f"{group.name}: train_anchors has shape {anchors.shape}, expected ({demo.num_samples},)")
         group.create_dataset("train_anchors", data=anchors)
+    if demo.source_frames is not None:
+        frames = np.asarray(demo.source_frames, dtype=np.int64)
+        if frames.shape != (demo.num_samples,):
+            raise ValueError(f"{group.name}: source_frames has shape {frames.shape}, expected ({demo.num_samples},)")
+        group.create_dataset("source_frames", data=frames)
     for sub, values in (("obs", demo.obs), ("next_obs", demo.next_obs)):
         g = group.create_group(sub)
         for key, value in values.items():

@@ -147,12 +147,14 @@ properties:
         description: >
           How the transitional frames of TSD-condensed datasets are chosen, up to the budget.
           random_chunks: random contiguous chunks (chunk_frames long) of the non-salient frames, drawn
-          like the random baseline's, so no phase is dropped from every demo at once. The others grow
-          outward, nearest first, from anchors: salient_and_ends (the salient frames and each demo's
-          first and last frames), salient_and_start (salient and first frames), salient (salient
-          frames only).
+          like the random baseline's, so no phase is dropped from every demo at once. decimated: every
+          transit of every demo thinned evenly (frames kept at an even spacing, the same share of each
+          transit), so no phase of any demo loses its coverage; its kept frames are mostly single, so it
+          needs layout whole_demos or joined. The others grow outward, nearest first, from anchors:
+          salient_and_ends (the salient frames and each demo's first and last frames),
+          salient_and_start (salient and first frames), salient (salient frames only).
         type: string
-        enum: [random_chunks, salient_and_ends, salient_and_start, salient]
+        enum: [random_chunks, decimated, salient_and_ends, salient_and_start, salient]
         default: random_chunks
       layout:
         description: >
@@ -161,9 +163,14 @@ properties:
           the run's ends (padded there). whole_demos: every source demo with a kept frame is stored
           whole, and only its kept frames may anchor a training window (be its last observation),
           so the windows are B3's windows anchored at the kept frames and their action sequences
-          run on through dropped frames. The frame counts are the kept frames either way.
+          run on through dropped frames. joined: each source demo's kept frames, joined in order, are
+          one shorter demo (the paper's "the same number of trajectories but fewer frames"); every
+          frame keeps its own recorded action, windows run across the joins, and each frame's source
+          frame is stored (data/<demo>/source_frames: a join is where it jumps). The frame counts are
+          the kept frames in every layout; frames_read counts what training windows read (whole_demos:
+          the dropped frames too). Runs shorter than min_segment_frames are dropped in segments only.
         type: string
-        enum: [segments, whole_demos]
+        enum: [segments, whole_demos, joined]
         default: segments
       expansion:
         description: >

@@ -73,6 +73,14 @@ def test_expansion_with_downloaded_demos_is_refused_by_name(tmp_path, snakemake_
     assert "datasets.names: A3_expand_salient re-record demos with the scripted expert" in proc.stdout + proc.stderr
 
 
+def test_settings_that_conflict_are_refused_before_any_job(tmp_path, snakemake_run):
+    proc = snakemake_run(tmp_path, "-n", "--config", "datasets={transitional: decimated}", check=False)
+    assert proc.returncode != 0
+    assert "datasets: transitional 'decimated' keeps single frames" in proc.stdout + proc.stderr
+    ok = snakemake_run(tmp_path, "-n", "--config", "datasets={transitional: decimated, layout: joined}", check=False)
+    assert ok.returncode == 0, ok.stderr
+
+
 def test_the_default_profile_caches_exactly_the_rules_marked_cache():
     import re
 

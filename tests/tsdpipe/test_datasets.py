@@ -126,3 +126,50 @@ def test_empty_masks_and_bad_budget_are_clear_errors():
     some = [np.ones(10, bool), np.zeros(10, bool)]
     with pytest.raises(ValueError, match="budget_fraction"):
         sel.kept_masks(ds.dataset_spec("B2"), lengths, some, empty, ds.BuildParams(budget_fraction=0.2))
+
+
+def test_decimate_spaces_the_kept_frames_evenly_and_exactly():
+    kept = sel.decimate(100, 25)
+    assert kept.sum() == 25 and set(np.diff(np.flatnonzero(kept))) == {4}  # every 4th frame
+    for n, k in ((97, 31), (10, 0), (10, 10), (7, 6), (0, 0)):
+        kept = sel.decimate(n, k)
+        assert kept.sum() == k
+        # any stretch of m frames keeps m * k / n of them, rounded either way
+        c = np.concatenate([[0], np.cumsum(kept)])
+        for m in range(1, n + 1):
+            counts = c[m:] - c[:-m]
+            assert counts.min() >= np.floor(m * k / n) and counts.max() <= np.ceil(m * k / n)
+    with pytest.raises(ValueError, match="decimation asks for 11 of 10 frames"):
+        sel.decimate(10, 11)
+
+
+def test_decimated_transitional_thins_every_transit_of_every_demo_alike():
+    salient = [np.zeros(n, bool) for n in (80, 60, 120)]
+    salient[0][10:16] = salient[1][30:36] = salient[2][70:82] = True
+    n_salient = sum(int(m.sum()) for m in salient)
+    transit = sum(len(m) for m in salient) - n_salient
+    budget = n_salient + transit // 2
+    keep = sel.condense(salient, budget, seed=0, transitional="decimated")
+    assert sum(int(k.sum()) for k in keep) == budget and all(k[m].all() for k, m in zip(keep, salient))
+    for k, m in zip(keep, salient):  # half of each transit, every other frame
+        for s, e in sel.segments(~m):
+            assert abs(int(k[s:e].sum()) - (e - s) / 2) <= 1
+    assert all(np.array_equal(a, b) for a, b in zip(keep, sel.condense(salient, budget, seed=7,
+                                                                       transitional="decimated")))
+
+
+def test_decimated_needs_a_layout_that_keeps_single_frames():
+    lengths = [60, 70]
+    rng = np.random.default_rng(0)
+    precise = [rng.random(n) > 0.9 for n in lengths]
+    agile = [np.zeros(n, bool) for n in lengths]
+    with pytest.raises(ValueError, match="B2: datasets settings: transitional 'decimated' .* layout 'segments'"):
+        sel.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, ds.BuildParams(transitional="decimated"))
+    with pytest.raises(ValueError, match="datasets: transitional 'decimated'"):
+        ds.settings_from_args(["transitional=decimated"], ds.BuildParams)
+    params = ds.BuildParams(transitional="decimated", layout="joined")
+    keep, dropped = sel.kept_masks(ds.dataset_spec("B2"), lengths, precise, agile, params)
+    assert dropped == 0 and sum(int(k.sum()) for k in keep) == round(0.75 * sum(lengths))
+    assert min(e - s for k in keep for s, e in sel.segments(k)) < params.min_segment_frames  # single frames kept
+    random_keep, _ = sel.kept_masks(ds.dataset_spec("B1"), lengths, precise, agile, params)
+    assert sum(int(k.sum()) for k in random_keep) == sum(int(k.sum()) for k in keep)

@@ -10,9 +10,15 @@ of frames (a *segment*) becomes its own demo, named contiguously ``demo_0 ... de
 attrs ``source_demo``, ``source_start`` and ``source_end`` (half-open frame range).
 ``whole_demos``: every source demo with a kept frame is stored whole (``source_start`` 0), with
 its kept frames as ``train_anchors``, the only frames a training window may be anchored at
-(:class:`policy.data.SequenceDataset`). Either way runs shorter than ``min_segment_frames`` are
-dropped and counted (a policy window over a 1-3 frame fragment is almost all padding), and the
-frame count is that of the kept frames. ``mask/train`` holds every demo of the file;
+(:class:`policy.data.SequenceDataset`). ``joined``: every source demo's kept frames, in order,
+are one demo (``source_start`` / ``source_end`` its first and one past its last kept frame), with
+each frame's source frame as ``source_frames``; every frame keeps its own recorded action and
+next observation, so across a join the action sequence skips the dropped frames' actions and
+training windows (observation history, action targets) run across it
+(:class:`policy.data.SequenceDataset` counts those windows). In ``segments``, runs shorter than
+``min_segment_frames`` are dropped and counted (a policy window over a 1-3 frame fragment is almost
+all padding). The frame count is that of the kept frames in every layout; ``frames_read`` counts
+the frames stored, which training windows read (above the kept frames in ``whole_demos`` only). ``mask/train`` holds every demo of the file;
 ``mask/valid`` those of a seeded ``valid_fraction`` of source demos (a monitoring subset: the
 paper trains on the whole set and its frame counts include everything).
 """
@@ -30,19 +36,24 @@ from tsdpipe.datasets.registry import DATASETS, LAYOUTS, SLICED_DATASETS, BuildP
 from tsdpipe.datasets.selection import kept_masks, segments, subset_indices
 
 
-def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
-    dones = np.zeros(end - start, dtype=np.int64)
+def _take_frames(demo: robomimic_io.Demo, frames: np.ndarray, source: str) -> robomimic_io.Demo:
+    """The given frames (ascending source frame indices) of ``demo`` as a demo of their own."""
+    dones = np.zeros(len(frames), dtype=np.int64)
     dones[-1] = 1
     return robomimic_io.Demo(
-        actions=demo.actions[start:end],
-        states=demo.states[start:end],
-        obs={k: v[start:end] for k, v in demo.obs.items()},
-        next_obs={k: v[start:end] for k, v in demo.next_obs.items()},
-        rewards=demo.rewards[start:end],
+        actions=demo.actions[frames],
+        states=demo.states[frames],
+        obs={k: v[frames] for k, v in demo.obs.items()},
+        next_obs={k: v[frames] for k, v in demo.next_obs.items()},
+        rewards=demo.rewards[frames],
         dones=dones,
         model_file=demo.model_file,
-        attrs={"source_demo": source, "source_start": start, "source_end": end},
+        attrs={"source_demo": source, "source_start": int(frames[0]), "source_end": int(frames[-1]) + 1},
     )
+
+
+def _slice_demo(demo: robomimic_io.Demo, start: int, end: int, source: str) -> robomimic_io.Demo:
+    return _take_frames(demo, np.arange(start, end), source)
 
 
 def kept_segments(demo_file: str | Path, names: Sequence[str], keep: Sequence[np.ndarray],
@@ -66,6 +77,13 @@ def kept_segments(demo_file: str | Path, names: Sequence[str], keep: Sequence[np
                 if not np.all(mask):  # a demo kept whole needs no anchors (full datasets stay as they are)
                     whole.train_anchors = np.asarray(mask, dtype=bool)
                 segments_out.append(whole)
+                sources.append(name)
+                continue
+            if layout == "joined":
+                joined = _take_frames(demo, np.flatnonzero(mask), name)
+                if len(runs) > 1:  # a demo kept in one run is a segment: nothing joined to mark
+                    joined.source_frames = np.flatnonzero(mask)
+                segments_out.append(joined)
                 sources.append(name)
                 continue
             for start, end in runs:
@@ -107,11 +125,14 @@ def write_segments(out: str | Path, segments_out: Sequence[robomimic_io.Demo], s
             for d in segments_out]
     starts = {src for src, seg, k in zip(sources, segments_out, kept)
               if int(seg.attrs.get("source_start", 0)) == 0 and k[0]}
+    # kept runs of the source demos: anchored runs of a whole demo, joined runs of a joined one
+    runs = sum(len(segments(k)) + int(d.joins().sum()) for d, k in zip(segments_out, kept))
     return {
         "demos": len(unique_sources),
         "starts_kept": len(starts),
-        "segments": int(sum(len(segments(k)) for k in kept)),
+        "segments": int(runs),
         "frames": int(sum(int(k.sum()) for k in kept)),
+        "frames_read": int(sum(d.num_samples for d in segments_out)),
         "dropped_segments": dropped,
     }
 
@@ -197,7 +218,7 @@ def _cmd_build(args) -> None:
     print(f"{args.task} {args.name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames")
 
 
-TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "dropped_segments", "starts_kept"]
+TABLE_COLUMNS = ["task", "dataset", "demos", "segments", "frames", "frames_read", "dropped_segments", "starts_kept"]
 
 
 def _cmd_table(args) -> None:

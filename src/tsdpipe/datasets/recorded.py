@@ -2,8 +2,9 @@
 
 ``python -m tsdpipe.datasets.recorded build --recording DIR --saliency S --name B2 --out DIR``
 keeps the frames the dataset's rule keeps (:func:`tsdpipe.datasets.selection.kept_masks`, the
-same rule and settings as for the simulated tasks) and writes every kept run of frames as an
-episode of a new LeRobot dataset:
+same rule and settings as for the simulated tasks, in the ``segments`` layout whatever
+``datasets.layout`` says) and writes every kept run of frames as an episode of a new LeRobot
+dataset:
 
 - every per-frame feature of the recording is carried over, values and dtypes unchanged, with
   the frame's task; ``timestamp`` and ``frame_index`` restart at 0 in each new episode;
@@ -19,6 +20,7 @@ The saliency file must have been computed from this very recording (its sha256 i
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Sequence
 
@@ -59,7 +61,7 @@ def build(recording: str | Path, saliency: str | Path | None, name: str, out: st
     n = len(episodes.names)
     chosen = np.arange(n) if spec.subset == "B" else subset_indices(n, params.a_fraction, params.seed)
     keep, dropped = kept_masks(spec, [lengths[i] for i in chosen], [precise[i] for i in chosen],
-                               [agile[i] for i in chosen], params)
+                               [agile[i] for i in chosen], dataclasses.replace(params, layout="segments"))
     rows = lerobot_io.read_episodes_table(recording)
     cameras = {key: lerobot_io.video_refs(recording, rows, key) for key in lerobot_io.video_features(info)}
     new_episodes, metadata, refs = [], [], {key: [] for key in cameras}
@@ -82,10 +84,10 @@ def build(recording: str | Path, saliency: str | Path | None, name: str, out: st
                              videos={key: (info["features"][key], refs[key]) for key in cameras},
                              video_source=recording, video_path=info.get("video_path") or lerobot_io.VIDEO_PATH)
     sources = {m["source_episode_index"] for m in metadata}
+    frames = int(sum(m["source_to_frame"] - m["source_from_frame"] for m in metadata))
     return {"dataset": name, "demos": len(sources),
             "starts_kept": len({m["source_episode_index"] for m in metadata if m["source_from_frame"] == 0}),
-            "segments": len(new_episodes), "frames": int(sum(m["source_to_frame"] - m["source_from_frame"]
-                                                             for m in metadata)),
+            "segments": len(new_episodes), "frames": frames, "frames_read": frames,
             "dropped_segments": dropped, "source_sha256": episodes.source_sha256, "saliency_sha256": saliency_sha}
 
 

@@ -152,8 +152,9 @@ class BuildParams:
         :data:`TRANSITIONAL_RULES` (:func:`tsdpipe.datasets.selection.condense`).
     layout : str
         How a condensed or random dataset stores its kept frames, one of :data:`LAYOUTS`:
-        ``segments`` (every kept run its own demo) or ``whole_demos`` (every source demo with a
-        kept frame whole, its kept frames marked as the only training-window anchors).
+        ``segments`` (every kept run its own demo), ``whole_demos`` (every source demo with a
+        kept frame whole, its kept frames marked as the only training-window anchors) or
+        ``joined`` (every source demo's kept frames joined into one shorter demo).
     """
 
     a_fraction: float = 0.5
@@ -165,6 +166,14 @@ class BuildParams:
     seed: int = 0
     transitional: str = "random_chunks"
     layout: str = "segments"
+
+    def conflicts(self) -> list[str]:
+        """Settings that are valid alone and not together, in words (empty: none)."""
+        if self.transitional == "decimated" and self.layout == "segments":
+            return ["transitional 'decimated' keeps single frames of every transit, which layout 'segments' "
+                    f"would drop as runs shorter than min_segment_frames={self.min_segment_frames}; use layout "
+                    "'whole_demos' or 'joined'"]
+        return []
 
 
 @dataclass(frozen=True)
@@ -209,6 +218,7 @@ def settings_from_mapping(cls: type, values: Mapping[str, Any] | None, *, what: 
 
     params = from_mapping(cls, values, what=what)
     problems = schema_errors(dataclasses.asdict(params), settings_schema(cls))
+    problems += [] if problems or cls is not BuildParams else params.conflicts()
     if problems:
         raise ValueError(f"{what}: " + "; ".join(problems))
     return params

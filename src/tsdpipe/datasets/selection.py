@@ -2,8 +2,10 @@
 
 How transitional frames are chosen for ``2`` (``transitional``): by default as random contiguous
 chunks of ``chunk_frames`` frames of the non-salient frames, drawn like the random baseline's
-(``random_chunks``), until the budget is met. The alternatives grow transitional frames outward
-from anchors, nearest first: from the salient frames (``salient``, the rule before), plus each
+(``random_chunks``), until the budget is met. ``decimated`` thins every transit of every demo
+evenly (about every k-th transitional frame), so no phase of any demo loses its coverage; its
+single frames need a layout that stores them with their neighbours (``whole_demos``, ``joined``).
+The others grow transitional frames outward from anchors, nearest first: from the salient frames (``salient``, the rule before), plus each
 demo's first frame (``salient_and_start``) or first and last frames (``salient_and_ends``).
 Growing outward drops the same phases from every demo at once: the starts and ends far from a
 salient phase (on 100 scripted Lift demos ``salient`` kept the first frame of 27 demos in B2 and
@@ -63,7 +65,9 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     transitional : how transitional frames are chosen. ``"random_chunks"`` (default): random
         contiguous chunks of ``chunk_frames`` of the transitional frames (runs of at least
         ``min_frames``), as the random baseline draws them, so that no phase of the task is
-        dropped from every demo at once. The others grow outward from anchors, nearest first:
+        dropped from every demo at once. ``"decimated"``: :func:`decimate` of the transitional
+        frames, evenly spaced through every transit of every demo (no seed). The others grow
+        outward from anchors, nearest first:
         ``"salient_and_ends"``: the salient
         frames and each demo's first and last frames, so every demo's start (the initial state
         and the motion out of it) and end (the motion that completes the task) are kept like
@@ -81,6 +85,11 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
         )
     total = int(sum(len(m) for m in salient))
     budget = min(budget, total)
+    if transitional == "decimated":
+        keep = [np.array(m, dtype=bool) for m in salient]
+        flat = np.concatenate(keep)
+        flat[~flat] = decimate(total - n_salient, budget - n_salient)
+        return np.split(flat, np.cumsum([len(m) for m in salient])[:-1])
     if transitional == "random_chunks":
         # salient runs shorter than a kept segment are widened to min_frames first, where the
         # budget allows, so that the later drop of short runs cannot take salient frames away
@@ -113,6 +122,16 @@ def condense(salient: Sequence[np.ndarray], budget: int, seed: int,
     keep = np.zeros(total, dtype=bool)
     keep[order[:budget]] = True
     return np.split(keep, np.cumsum([len(m) for m in salient])[:-1])
+
+
+def decimate(n_frames: int, n_kept: int) -> np.ndarray:
+    """``n_kept`` of ``n_frames`` frames, evenly spaced: frame ``j`` is kept where
+    ``floor((j + 1) * n_kept / n_frames)`` steps up, so every stretch of ``k`` consecutive frames
+    keeps ``k * n_kept / n_frames`` of them, rounded up or down (exact integer arithmetic)."""
+    if not 0 <= n_kept <= n_frames:
+        raise ValueError(f"decimation asks for {n_kept} of {n_frames} frames")
+    j = np.arange(n_frames, dtype=np.int64)
+    return (j + 1) * n_kept // max(n_frames, 1) > j * n_kept // max(n_frames, 1)
 
 
 def _widen_short_runs(mask: np.ndarray, min_frames: int) -> np.ndarray:
@@ -203,11 +222,17 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
     """Frames kept by a dataset, one mask per demo of its subset (masks given for that subset).
 
     Returns the masks and the number of runs shorter than ``params.min_segment_frames`` that
-    were dropped. A random baseline matches its condensed dataset's count after that drop.
+    were dropped (in layout ``segments`` only, where each run is a demo of its own; whole or
+    joined demos read a short run with its neighbours). A random baseline matches its condensed
+    dataset's count after that drop.
     """
+    conflicts = params.conflicts()
+    if conflicts:
+        raise ValueError(f"{spec.name}: datasets settings: " + "; ".join(conflicts))
+    min_run = params.min_segment_frames if params.layout == "segments" else 1
     if spec.kind == "expansion":
         raise ValueError(f"{spec.name} is built by `python -m tsdpipe.datasets.expansion build`, not from masks alone")
-    if spec.kind == "full":
+    if spec.kind == "full":  # the same in every layout
         return drop_short_runs([np.ones(n, dtype=bool) for n in lengths], params.min_segment_frames)
     if not any(np.asarray(m).any() for m in [*precise, *agile]):
         raise ValueError(f"{spec.name}: the TSD masks are empty for every demo; nothing is salient")
@@ -221,7 +246,7 @@ def kept_masks(spec: DatasetSpec, lengths: Sequence[int], precise: Sequence[np.n
         budget = int(round(params.budget_fraction * sum(lengths)))
     condensed, dropped = drop_short_runs(
         condense(salient, budget, params.seed, params.transitional, params.chunk_frames, params.min_segment_frames),
-        params.min_segment_frames)
+        min_run)
     if spec.kind == "tsd":
         return condensed, dropped
     n_frames = int(sum(int(m.sum()) for m in condensed))

@@ -58,9 +58,12 @@ def coerce_strings(config, schema: dict, root: dict | None = None):
 
 def cross_field_errors(config: dict) -> list[str]:
     """Problems between sections that a schema cannot express (config with defaults filled)."""
-    from tsdpipe.datasets.registry import DATASETS
+    import dataclasses
 
-    problems = []
+    from tsdpipe.datasets.registry import DATASETS, BuildParams
+
+    build = BuildParams(**{f.name: config["datasets"][f.name] for f in dataclasses.fields(BuildParams)})
+    problems = [f"datasets: {problem}" for problem in build.conflicts()]
     expansion = [n for n in config["datasets"]["names"] if DATASETS[n].kind == "expansion"]
     if expansion and config["demos"]["source"] != "scripted":
         problems.append(f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "

@@ -47,6 +47,7 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "a12": ({"n_action_steps": 12}, {}),
     "obs1": ({"n_obs_steps": 1}, {}),
     "h32": ({"horizon": 32, "n_action_steps": 16}, {}),
+    "rot6d": ({"rotations": "rotation_6d"}, {}),
 }
 # Settings that do not change what a training computes.
 BOOKKEEPING = ("checkpoint_every", "log_every", "device", "num_threads")

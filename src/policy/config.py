@@ -30,6 +30,9 @@ class PolicyConfig:
     n_obs_steps : observation frames the policy is conditioned on (the current one and
         ``n_obs_steps - 1`` before it).
     n_action_steps : actions executed per inference, starting at the current step.
+    rotations : how orientations enter the observation vector: ``"quaternion"`` as recorded, or
+        ``"rotation_6d"``, every quaternion replaced by the first two columns of its rotation
+        matrix (continuous where robosuite's quaternion signs flip; :mod:`policy.rotations`).
 
     Network (1-D temporal conditional UNet)
     ---------------------------------------
@@ -79,6 +82,7 @@ class PolicyConfig:
     horizon: int = 16
     n_obs_steps: int = 2
     n_action_steps: int = 8
+    rotations: str = "quaternion"
 
     down_dims: tuple[int, ...] = (32, 64, 128)
     kernel_size: int = 5
@@ -178,6 +182,7 @@ class PolicyConfig:
         need(1 <= self.num_inference_steps <= self.num_train_timesteps,
              "num_inference_steps must be in [1, num_train_timesteps]")
         need(self.lr_schedule in ("cosine", "constant"), "lr_schedule must be 'cosine' or 'constant'")
+        need(self.rotations in ("quaternion", "rotation_6d"), "rotations must be 'quaternion' or 'rotation_6d'")
         need(self.batch_size >= 1 and self.train_steps >= 0, "batch_size >= 1 and train_steps >= 0")
         need(self.log_every >= 1, "log_every must be >= 1")
         need(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")

@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from policy.rotations import quaternion_slices, to_features
 from tsdcore import robomimic_io, sim
 
 
@@ -54,7 +55,8 @@ class SequenceDataset:
     """
 
     def __init__(self, path: str | Path, obs_keys: Sequence[str], horizon: int, n_obs_steps: int,
-                 n_action_steps: int, demo_names: Sequence[str] | None = None):
+                 n_action_steps: int, demo_names: Sequence[str] | None = None, rotations: str = "quaternion",
+                 object_layout: Sequence[tuple[str, int]] = ()):
         self.path = Path(path)
         self.obs_keys = list(obs_keys)
         self.horizon = int(horizon)
@@ -93,6 +95,11 @@ class SequenceDataset:
             raise ValueError(f"{self.path}: no non-empty demos to train on")
         self.demo_names = names
         self.obs = np.concatenate(obs_parts, axis=0)
+        # where the recorded quaternions are (policy.rotations); replaced by 6-D rotations if asked
+        self.recorded_obs_dim = int(self.obs.shape[1])
+        self.quaternion_slices = (quaternion_slices(self.obs_keys, self.key_dims, object_layout)
+                                  if rotations == "rotation_6d" else [])
+        self.obs = to_features(self.obs, self.quaternion_slices)
         self.actions = np.concatenate(act_parts, axis=0)
         self.episode_lengths = np.asarray(lengths, dtype=np.int64)
         self.episode_starts = np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]).astype(np.int64)
@@ -199,6 +206,7 @@ class SequenceDataset:
             "windows_across_joins": self.windows_across_joins(),
             "empty_episodes": int(self.n_empty_episodes),
             "obs_keys": self.obs_keys,
+            "quaternions_as_rotation_6d": len(self.quaternion_slices),
             "obs_dim": self.obs_dim,
             "action_dim": self.action_dim,
         }

@@ -49,11 +49,30 @@ def episode_env_seed(episode: int, seed: int) -> int:
     return EVAL_SEED_BASE + int(episode) + EPISODES_PER_EVAL_SEED * int(seed)
 
 
-def _obs_vector(obs: dict, keys) -> np.ndarray:
-    missing = [k for k in keys if k not in obs]
-    if missing:
-        raise KeyError(f"environment observation has no key {missing[0]!r}")
-    return np.concatenate([np.asarray(obs[k], dtype=np.float32).reshape(-1) for k in keys])
+class _ObservationReader:
+    """The policy's observation vector from a robosuite observation: the recorded keys of its
+    file's ``obs_keys``, concatenated, with the quaternions it was trained to see as 6-D
+    rotations converted (``quaternion_slices``, :mod:`policy.rotations`)."""
+
+    def __init__(self, meta: dict):
+        self.keys = meta["obs_keys"]
+        self.slices = [tuple(r) for r in meta.get("quaternion_slices", [])]
+        self.recorded_dim = meta.get("recorded_obs_dim")
+
+    def __call__(self, raw: dict) -> np.ndarray:
+        obs = sim.low_dim_obs(raw)
+        missing = [k for k in self.keys if k not in obs]
+        if missing:
+            raise KeyError(f"environment observation has no key {missing[0]!r}")
+        vector = np.concatenate([np.asarray(obs[k], dtype=np.float32).reshape(-1) for k in self.keys])
+        if not self.slices:
+            return vector
+        if len(vector) != self.recorded_dim:
+            raise ValueError(f"the environment's observation has {len(vector)} values where the policy was "
+                             f"trained on {self.recorded_dim}")
+        from policy.rotations import to_features
+
+        return to_features(vector[None], self.slices)[0]
 
 
 def _render(env, size: int) -> np.ndarray:
@@ -77,7 +96,8 @@ class _Slot:
         self.frames: list | None = [] if record else None
 
 
-def _start_episode(episode: int, job: dict, keys, n_obs_steps: int, idle_envs: list, notes: list) -> _Slot:
+def _start_episode(episode: int, job: dict, read_obs: _ObservationReader, n_obs_steps: int, idle_envs: list,
+                   notes: list) -> _Slot:
     """An episode at its seeded initial state, in an idle environment or a new one (a rendering
     one when the episode is recorded; without a GL backend it runs unrecorded, with a note)."""
     seed = episode_env_seed(episode, job["seed"])
@@ -97,13 +117,13 @@ def _start_episode(episode: int, job: dict, keys, n_obs_steps: int, idle_envs: l
     if env is None:
         env = idle_envs.pop() if idle_envs else sim.make_env(job["env_args"])
         raw = sim.reset_to_seed(env, seed)
-    slot = _Slot(episode, seed, env, _obs_vector(sim.low_dim_obs(raw), keys), n_obs_steps, record, job["task"])
+    slot = _Slot(episode, seed, env, read_obs(raw), n_obs_steps, record, job["task"])
     if slot.frames is not None:
         slot.frames.append(_render(env, job.get("video_size", 256)))
     return slot
 
 
-def _run_chunk(slot: _Slot, chunk: np.ndarray, keys, job: dict) -> int:
+def _run_chunk(slot: _Slot, chunk: np.ndarray, read_obs: _ObservationReader, job: dict) -> int:
     """Execute an action chunk until it ends, the task succeeds or the step cap; env steps taken."""
     taken = 0
     for action in chunk:
@@ -111,7 +131,7 @@ def _run_chunk(slot: _Slot, chunk: np.ndarray, keys, job: dict) -> int:
         slot.steps += 1
         taken += 1
         slot.phases.update(slot.env)
-        slot.history.append(_obs_vector(sim.low_dim_obs(raw), keys))
+        slot.history.append(read_obs(raw))
         if slot.frames is not None:
             slot.frames.append(_render(slot.env, job.get("video_size", 256)))
         if sim.is_success(slot.env):
@@ -177,7 +197,7 @@ def run_episodes(job: dict) -> dict:
     if threads > 0:
         torch.set_num_threads(threads)
     policy, meta = load_policy(job["policy"], job.get("device", "auto"))
-    keys = meta["obs_keys"]
+    read_obs = _ObservationReader(meta)
 
     pending = deque(job["episodes"])
     slots: list[_Slot] = []
@@ -189,7 +209,7 @@ def run_episodes(job: dict) -> dict:
     while pending or slots:
         t0 = time.perf_counter()
         while pending and len(slots) < job["envs_per_worker"]:
-            slot = _start_episode(pending.popleft(), job, keys, policy.cfg.n_obs_steps, idle_envs, notes)
+            slot = _start_episode(pending.popleft(), job, read_obs, policy.cfg.n_obs_steps, idle_envs, notes)
             slot.noise = torch.Generator(device=policy.device).manual_seed(slot.env_seed)
             slots.append(slot)
         t1 = time.perf_counter()
@@ -198,7 +218,7 @@ def run_episodes(job: dict) -> dict:
                                         num_inference_steps=job.get("num_inference_steps")).cpu().numpy()
         inference_calls += 1
         t2 = time.perf_counter()
-        env_steps += sum(_run_chunk(slot, chunk, keys, job) for slot, chunk in zip(slots, actions))
+        env_steps += sum(_run_chunk(slot, chunk, read_obs, job) for slot, chunk in zip(slots, actions))
         results += [_finish_episode(slot, job, idle_envs, notes) for slot in slots if slot.done]
         slots = [slot for slot in slots if not slot.done]
         t_setup += t1 - t0

@@ -270,8 +270,14 @@ def resolve_device(name: str = "auto") -> torch.device:
     return device
 
 
-def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, step: int) -> None:
-    """Write a policy file (safetensors): the weights as tensors, everything else as JSON."""
+def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, step: int,
+                quaternion_slices=(), recorded_obs_dim: int | None = None) -> None:
+    """Write a policy file (safetensors): the weights as tensors, everything else as JSON.
+
+    ``quaternion_slices`` (ranges in the vector of recorded observation values, whose length is
+    ``recorded_obs_dim``) are the quaternions the policy sees as 6-D rotations
+    (:mod:`policy.rotations`); written only where there are any.
+    """
     from policy import tensor_file
 
     meta = {
@@ -282,6 +288,9 @@ def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, 
         "env_args": env_args,
         "step": int(step),
     }
+    if quaternion_slices:
+        meta["quaternion_slices"] = [[int(lo), int(hi)] for lo, hi in quaternion_slices]
+        meta["recorded_obs_dim"] = int(recorded_obs_dim)
     tensor_file.write(path, policy.state_dict(), meta, POLICY_FORMAT)
 
 
@@ -302,6 +311,12 @@ def _read_policy_file(path) -> tuple[dict, dict, PolicyConfig]:
         int(meta["obs_dim"]), int(meta["action_dim"])
         if not isinstance(meta["obs_keys"], list):
             raise TypeError(f"obs_keys is {type(meta['obs_keys']).__name__}, not a list")
+        slices = meta.get("quaternion_slices", [])
+        if not (isinstance(slices, list) and all(isinstance(r, list) and len(r) == 2 and
+                                                 all(isinstance(i, int) for i in r) for r in slices)):
+            raise TypeError("quaternion_slices is not a list of [start, stop] integer pairs")
+        if slices:
+            int(meta["recorded_obs_dim"])
     except (KeyError, TypeError, ValueError) as err:
         raise _invalid(path, err) from None
     return state_dict, {"format": POLICY_FORMAT, **meta}, cfg

@@ -25,7 +25,7 @@ from policy.config import PolicyConfig
 from policy.data import SequenceDataset, obs_keys_for
 from policy import tensor_file
 from policy.model import DiffusionPolicy, count_parameters, resolve_device, save_policy
-from tsdcore import integrity, robomimic_io
+from tsdcore import integrity, robomimic_io, sim
 from tsdcore.cli_util import write_json
 
 CHECKPOINT = "checkpoint.pt"
@@ -328,7 +328,11 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     device = resolve_device(cfg.device)
     env_args = robomimic_io.read_env_args(data)
     obs_keys = obs_keys_for(cfg, env_args)
-    dataset = SequenceDataset(data, obs_keys, cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps)
+    # the object observation's parts, from robosuite, where its quaternions are to be converted
+    layout = (sim.object_layout_for(env_args) if cfg.rotations == "rotation_6d" and "object" in obs_keys
+              else ())
+    dataset = SequenceDataset(data, obs_keys, cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps,
+                              rotations=cfg.rotations, object_layout=layout)
     state = _fresh_state(cfg, dataset, device)
     if checkpoint is not None:
         _restore(state, checkpoint, cfg)
@@ -358,7 +362,8 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         bar.close()
     loop_s = time.perf_counter() - t_start
     write_checkpoint(ckpt_path, _checkpoint_of(state, cfg, data_sha256, elapsed()))
-    save_policy(out_dir / POLICY, state.ema.model, obs_keys, env_args, state.step)
+    save_policy(out_dir / POLICY, state.ema.model, obs_keys, env_args, state.step,
+                quaternion_slices=dataset.quaternion_slices, recorded_obs_dim=dataset.recorded_obs_dim)
     integrity.record(out_dir / POLICY)
 
     steps_this_run = state.step - first_step

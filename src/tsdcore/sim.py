@@ -173,6 +173,27 @@ def reset_to_seed(env, seed: int) -> dict:
     return env.reset()
 
 
+def object_layout(env, raw: dict | None = None) -> list[tuple[str, int]]:
+    """``(observable, size)`` of each part of the ``object`` observation (robosuite's
+    ``object-state``), in the order robosuite concatenates them: its active and enabled
+    observables of modality ``object``. ``raw``: an observation of ``env`` (reset if not given)."""
+    raw = env.reset() if raw is None else raw
+    parts = [(name, int(np.asarray(raw[name]).size)) for name, observable in env._observables.items()
+             if observable.modality == "object" and observable.is_enabled() and observable.is_active()]
+    if sum(size for _, size in parts) != np.asarray(raw["object-state"]).size:
+        raise RuntimeError(f"{type(env).__name__}: object-state is not the concatenation of {[n for n, _ in parts]}")
+    return parts
+
+
+def object_layout_for(env_args: dict) -> list[tuple[str, int]]:
+    """:func:`object_layout` of the environment ``env_args`` describes (built once, then closed)."""
+    env = make_env(env_args, seed=0)
+    try:
+        return object_layout(env)
+    finally:
+        env.close()
+
+
 def low_dim_obs(raw: dict) -> dict[str, np.ndarray]:
     """Robomimic's low-dim observation dict from a robosuite one.
 

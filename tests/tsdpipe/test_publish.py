@@ -137,3 +137,36 @@ def test_no_verdict_without_success_rows_of_both_comparisons():
     rows = pd.DataFrame([{"task": "can", "dataset_a": "B2", "dataset_b": "B3", "metric": "success", "diff": 0.0,
                           "ci_low": -0.1, "ci_high": 0.1, "resolved": False}])
     assert "no verdict" in verdict("can", rows)
+
+
+def test_a_record_archived_from_a_run_republishes_the_same_documents(run, capsys):
+    results = run / "results"
+    (results / "can" / "eval" / "B3").mkdir(parents=True)
+    for path in sorted((run / "evals").glob("B3_*.json")):  # the run's own layout of evaluation records
+        (results / "can" / "eval" / "B3" / f"seed{path.stem[-1]}.json").write_bytes(path.read_bytes())
+    readme = run / "README.md"
+    readme.write_text(GLANCE)
+    assert _publish(run, readme) == 0
+    from_run = readme.read_text()
+
+    record = run / "runs" / "default"
+    archive = ["archive", "--results", str(results), "--figures", str(run / "figures"), "--out", str(record)]
+    assert run_cli(reports_cli.main, archive) == 0
+    assert (record / "can" / "eval" / "B3" / "seed2.json").is_file()
+    assert (record / "figures" / "comparisons.png").is_file() and (record / "manifest.json").is_file()
+    readme.write_text(GLANCE)
+    assert run_cli(reports_cli.main, ["publish", str(readme), "--results", str(record), "--figures",
+                                      str(record / "figures"), "--figure-dir", str(run / "docs" / "figures")]) == 0
+    assert readme.read_text() == from_run
+    # the record's evaluation records rebuild its tables
+    rebuilt = run / "rebuilt.csv"
+    assert reports_cli.main(["success", *map(str, sorted(record.glob("*/eval/*/seed*.json"))), "--csv",
+                             str(rebuilt)]) == 0
+    assert len(rebuilt.read_text().splitlines()) == 1 + 3
+    # an existing record is kept unless replaced
+    assert run_cli(reports_cli.main, archive) != 0
+    assert "already holds a record; pass --replace" in capsys.readouterr().err
+    assert run_cli(reports_cli.main, [*archive, "--replace"]) == 0
+    (results / "manifest.json").unlink()
+    assert run_cli(reports_cli.main, [*archive[:-1], str(run / "other")]) != 0
+    assert "missing" in capsys.readouterr().err and not (run / "other").exists()

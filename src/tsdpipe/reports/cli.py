@@ -17,6 +17,9 @@ manifest  results/manifest.json: sha256 of every artifact (and of each JSON one 
           timings), the config, the code version
 publish   the result tables and verdicts of README.md and docs/ from a results folder
           (:mod:`tsdpipe.reports.publish`)
+archive   a run's record (tables, evaluation records, training summaries, the published
+          figures) copied into a folder kept with the code, from which publish reruns
+          (:mod:`tsdpipe.reports.archive`)
 
 Success is reported as the pooled rate over all episodes of all seeds of a (task, dataset),
 with a 95% Wilson score interval on those pooled episodes (episodes are Bernoulli trials; the
@@ -92,6 +95,13 @@ def _cmd_publish(args: argparse.Namespace) -> None:
     publish(args.results, args.figures, args.documents, args.figure_dir)
 
 
+def _cmd_archive(args: argparse.Namespace) -> None:
+    from tsdpipe.reports.archive import archive
+
+    written = archive(args.results, args.figures, args.out, replace=args.replace)
+    print(f"{args.out}: {len(written)} files")
+
+
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
@@ -147,6 +157,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--figure-dir", type=Path, default=Path("docs/figures"),
                    help="where the documents' figures are copied")
     p.set_defaults(run=_cmd_publish)
+    p = verbs.add_parser("archive", help="keep a run's record (tables, evaluation records) with the code")
+    p.add_argument("--results", type=Path, default=Path("results"), help="the run's results folder")
+    p.add_argument("--figures", type=Path, default=Path("figures"), help="the run's figures folder")
+    p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/default)")
+    p.add_argument("--replace", action="store_true", help="overwrite an existing record")
+    p.set_defaults(run=_cmd_archive)
     from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)

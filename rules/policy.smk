@@ -112,9 +112,13 @@ rule comparisons:
 
 rule failures:
     """results/tables/failures.csv: each policy's episodes by the phase they failed after and how;
-    failure_comparisons.csv: paired differences of those shares between datasets."""
+    failure_comparisons.csv: paired differences of those shares between datasets, with how precise
+    and agile the demos' way to each phase is (replay check's phase steps, TSD's masks).
+    """
     input:
         outcomes=eval_targets(),
+        replays=expand(rules.replay_check.output.replay, task=TASKS),
+        saliency=expand(rules.tsd_detect.output.saliency, task=TASKS),
     output:
         csv=report(
             result("tables", "failures.csv"),
@@ -130,6 +134,11 @@ rule failures:
         log_path("failures.log"),
     conda:
         "../envs/pipeline.yaml"
+    params:
+        skills=lambda wildcards, input: " ".join(
+            f"--skills {task} {replay} {saliency}"
+            for task, replay, saliency in zip(TASKS, input.replays, input.saliency)
+        ),
     shell:
         "python -m tsdpipe.reports failures {input.outcomes} --csv {output.csv}"
-        " --comparisons-csv {output.comparisons} 2> {log}"
+        " --comparisons-csv {output.comparisons} {params.skills} 2> {log}"

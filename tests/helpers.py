@@ -143,7 +143,10 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     assert (per_policy["share"].sum() - 1).abs().max() < 1e-9
     counts = per_policy["count"].sum().sort_index()
     assert counts.to_dict() == success.set_index(["task", "dataset", "seed"])["episodes"].sort_index().to_dict()
-    assert (res / "tables" / "failure_comparisons.csv").exists()
+    # every phase a failure stopped before is read against the demos' saliency on the way to it
+    where_failed = pd.read_csv(res / "tables" / "failure_comparisons.csv")
+    assert where_failed[["precise_share", "agile_share"]].notna().all().all()
+    assert where_failed[["precise_share", "agile_share"]].stack().between(0, 1).all()
     for figure in sorted((work / "figures" / "smoke").rglob("*")):
         if figure.suffix == ".png":
             with Image.open(figure) as image:

@@ -102,3 +102,57 @@ def test_pooled_classes_pool_over_seeds():
                           "share": [0.2, 0.8, 1.0]})
     pooled = failures.pooled_classes(table).set_index("class")
     assert pooled.loc["success", "count"] == 18 and pooled.loc["start: moving", "share"] == pytest.approx(0.1)
+
+
+def test_phase_skill_shares_read_tsd_masks_between_the_phases_first_steps():
+    # Lift: reached at step 4, grasped at 6, lifted at 10 (1-based action counts)
+    steps = [{"reached": 4, "grasped": 6, "lifted": 10}, {"reached": 2, "grasped": None, "lifted": None}]
+    precise = [np.array([0, 0, 0, 0, 1, 1, 1, 0, 0, 0], bool), np.array([1, 1, 1], bool)]
+    agile = [np.array([1, 1, 0, 0, 0, 0, 0, 0, 0, 0], bool), np.zeros(3, bool)]
+    shares = failures.phase_skill_shares("lift", steps, precise, agile)
+    # reached: frames 0-3 of demo 0 (2 agile) and 0-1 of demo 1 (2 precise); grasped: frames 4-5
+    assert shares["reached"] == (pytest.approx(2 / 6), pytest.approx(2 / 6))
+    assert shares["grasped"] == (1.0, 0.0) and shares["lifted"] == (0.25, 0.0)
+    assert failures.next_phase("lift", "start") == "reached" and failures.next_phase("lift", "lifted") is None
+
+
+def _ablation_evals(tmp_path, stops_of_ablation):
+    """B2 and an ablation on Can, three seeds: B2 fails 5 of 60 after lifting; the ablation fails
+    those and 20 more, stopping after each phase of ``stops_of_ablation``."""
+    paths = []
+    for seed in range(3):
+        b2 = [(True, "placed", None)] * EPISODES
+        b2[:5] = [(False, "lifted", "lost")] * 5
+        ablation = list(b2)
+        for i, (name, phase) in enumerate(stops_of_ablation):
+            ablation[5 + 20 * i:25 + 20 * i] = [(False, phase, "stalled")] * 20
+        paths.append(_write_eval(tmp_path / f"B2_{seed}.json", "B2", seed, b2))
+        paths.append(_write_eval(tmp_path / f"{name}_{seed}.json", name, seed, ablation))
+    return paths
+
+
+def test_the_mechanism_sentence_reads_resolved_increases_by_the_skill_of_their_phase(tmp_path):
+    # the demos' way to grasped is precise, to over_bin agile
+    skills = {"can": {"reached": (0.1, 0.1), "grasped": (0.7, 0.0), "lifted": (0.1, 0.1), "over_bin": (0.0, 0.6),
+                      "in_bin": (0.5, 0.0), "placed": (0.4, 0.0)}}
+    no_precise = _ablation_evals(tmp_path, [("B2_no_precise", "reached")])  # fails on the way to grasped
+    table = failures.failure_comparisons(reports.episode_rows(no_precise), skills=skills)
+    row = table[(table["dataset_a"] == "B2_no_precise") & (table["stopped_after"] == "reached")].iloc[0]
+    assert row.resolved and row.precise_share == 0.7 and row.agile_share == 0.0
+    text = failures.mechanism_sentence("can", table)
+    assert text.startswith("Mechanism: B2_no_precise − B2 fails more +33.3 pp after *reached*")
+    assert "(70% precise, 0% agile frames on the demos' way to the next phase): where the paper's mechanism" in text
+    assert "B2_no_agile" not in text
+
+    other = tmp_path / "other"
+    other.mkdir()
+    no_agile = _ablation_evals(other, [("B2_no_agile", "reached")])  # an agile ablation failing at a precise phase
+    table = failures.failure_comparisons(reports.episode_rows(no_agile), skills=skills)
+    assert "B2_no_agile − B2 fails more +33.3 pp after *reached*" in failures.mechanism_sentence("can", table)
+    assert ": not where the paper's mechanism says" in failures.mechanism_sentence("can", table)
+    # no shares given: the increase is named, not read by phase; no ablation: no sentence
+    plain = failures.failure_comparisons(reports.episode_rows(no_agile))
+    assert "not read by phase" in failures.mechanism_sentence("can", plain)
+    assert failures.mechanism_sentence("lift", plain) is None
+    assert "Mechanism: B2_no_agile" in failures.task_paragraph("can", failures.failure_table(
+        reports.episode_rows(no_agile)), table)

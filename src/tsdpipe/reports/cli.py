@@ -82,9 +82,31 @@ def _cmd_comparisons(args: argparse.Namespace) -> None:
     table.to_csv(args.csv, index=False)
 
 
+def _phase_skills(items) -> dict:
+    """``{task: phase_skill_shares(...)}`` from ``--skills TASK REPLAY SALIENCY`` triples."""
+    from tsdcore.cli_util import read_json
+    from tsdcore.saliency_file import read_masks
+    from tsdpipe.reports.failures import phase_skill_shares
+
+    skills = {}
+    for task, replay_path, saliency_path in items or []:
+        replay = read_json(replay_path)
+        names, precise, agile, _ = read_masks(saliency_path)
+        index = {name: i for i, name in enumerate(names)}
+        missing = [name for name in replay.get("demos", []) if name not in index]
+        if missing or "per_demo" not in replay:
+            raise ValueError(f"{replay_path}: demos {missing[:3]} are not in {saliency_path}" if missing else
+                             f"{replay_path}: not a replay report (no per_demo)")
+        order = [index[name] for name in replay["demos"]]
+        skills[task] = phase_skill_shares(task, [r["phase_steps"] for r in replay["per_demo"]],
+                                          [precise[i] for i in order], [agile[i] for i in order])
+    return skills
+
+
 def _cmd_failures(args: argparse.Namespace) -> None:
     episodes = episode_rows(args.evals)
-    for table, path in ((failure_table(episodes), args.csv), (failure_comparisons(episodes), args.comparisons_csv)):
+    compared = failure_comparisons(episodes, skills=_phase_skills(args.skills))
+    for table, path in ((failure_table(episodes), args.csv), (compared, args.comparisons_csv)):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         table.to_csv(path, index=False)
 
@@ -124,6 +146,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("evals", nargs="+")
     p.add_argument("--csv", required=True, help="failures.csv: episodes per policy and class")
     p.add_argument("--comparisons-csv", required=True, help="failure_comparisons.csv: paired differences")
+    p.add_argument("--skills", nargs=3, action="append", metavar=("TASK", "REPLAY", "SALIENCY"),
+                   help="a task's replay.json and saliency.h5: how precise and agile the demos' way to each "
+                        "phase is (repeat per task)")
     p.set_defaults(run=_cmd_failures)
     p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
     p.add_argument("--frames", required=True)

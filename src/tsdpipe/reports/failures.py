@@ -23,7 +23,9 @@ from tsdpipe.datasets.registry import sort_by_dataset
 SUCCESS, UNCLASSIFIED = "success", "unclassified"
 TABLE_COLUMNS = ["task", "dataset", "seed", "eval_seed", "class", "phase", "failure", "count", "episodes", "share"]
 COMPARISON_COLUMNS = ["task", "dataset_a", "dataset_b", "stopped_after", "seeds", "episodes", "share_a", "share_b",
-                      "diff", "ci_low", "ci_high", "resolved"]
+                      "diff", "ci_low", "ci_high", "resolved", "precise_share", "agile_share"]
+# The ablations of the paper's mechanism: (ablation, reference, the saliency class it removes).
+ABLATIONS = (("B2_no_precise", "B2", "precise"), ("B2_no_agile", "B2", "agile"))
 
 
 def stop_order(task: str) -> tuple[str, ...]:
@@ -89,21 +91,62 @@ def pooled_classes(table: pd.DataFrame) -> pd.DataFrame:
     return pooled
 
 
+def next_phase(task: str, phase: str) -> str | None:
+    """The phase an episode that stopped after ``phase`` failed to reach (None after the last)."""
+    order = stop_order(task)
+    i = order.index(phase)
+    return order[i + 1] if i + 1 < len(order) else None
+
+
+def phase_skill_shares(task: str, phase_steps: Sequence[dict], precise: Sequence[np.ndarray],
+                       agile: Sequence[np.ndarray]) -> dict[str, tuple[float, float]]:
+    """Per phase of ``task``: the shares of the demos' frames on the way to it (from the step the
+    phase before it first held, or the start, to the step it first held) that TSD marks precise
+    and agile, pooled over demos.
+
+    Parameters
+    ----------
+    phase_steps : per demo, the first step (1-based action count) at which each phase held
+        (``replay.json``'s ``per_demo[i]["phase_steps"]``).
+    precise, agile : per demo, TSD's masks (``saliency.h5``), the same demos in the same order.
+
+    Phases that no demo reaches after its predecessor are left out.
+    """
+    totals: dict[str, list[int]] = {}
+    for steps, p, a in zip(phase_steps, precise, agile):
+        start = 0
+        for name in phases_of(task):
+            end = steps.get(name)
+            if end is None:
+                break
+            if end > start:
+                counts = totals.setdefault(name, [0, 0, 0])
+                counts[0] += end - start
+                counts[1] += int(np.count_nonzero(np.asarray(p[start:end], dtype=bool)))
+                counts[2] += int(np.count_nonzero(np.asarray(a[start:end], dtype=bool)))
+            start = max(start, end)
+    return {name: (c[1] / c[0], c[2] / c[0]) for name, c in totals.items()}
+
+
 def _stop_matrix(side: pd.DataFrame, phase: str) -> np.ndarray:
     """(seeds, episodes) 1 where the episode failed having got no further than ``phase``."""
     stopped = (~side["success"].astype(bool)) & (side["phase"] == phase)
     return outcome_matrix(side.assign(success=stopped))
 
 
-def failure_comparisons(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS) -> pd.DataFrame:
+def failure_comparisons(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]] = COMPARISONS,
+                        skills: dict[str, dict[str, tuple[float, float]]] | None = None) -> pd.DataFrame:
     """Paired differences ``a - b`` of the share of episodes that failed after each phase.
 
     For every pair of :data:`tsdpipe.reports.comparisons.COMPARISONS` evaluated on the same episodes and
     every phase either side stopped after, the difference of pooled shares and its 95%
     hierarchical-bootstrap interval (:func:`tsdpipe.reports.comparisons.paired_bootstrap`: seeds drawn per
     dataset, episodes shared). Pairs evaluated on different episodes are left out here
-    (:func:`tsdpipe.reports.comparisons.comparison_table` already refuses them).
+    (:func:`tsdpipe.reports.comparisons.comparison_table` already refuses them). ``skills``: per
+    task, :func:`phase_skill_shares`; each row then says how precise and agile the demos' way to
+    the phase those episodes failed to reach is (NaN where not given).
     """
+    skills = skills or {}
     rows = []
     for task in sorted(episodes["task"].unique()):
         of_task = episodes[episodes["task"] == task]
@@ -116,11 +159,52 @@ def failure_comparisons(episodes: pd.DataFrame, pairs: Sequence[tuple[str, str]]
                 if a.sum() == 0 and b.sum() == 0:
                     continue
                 diff, low, high = paired_bootstrap(a, b)
+                precise_share, agile_share = skills.get(task, {}).get(next_phase(task, phase), (np.nan, np.nan))
                 rows.append({"task": task, "dataset_a": name_a, "dataset_b": name_b, "stopped_after": phase,
                              "seeds": f"{a.shape[0]}/{b.shape[0]}", "episodes": a.shape[1],
                              "share_a": a.mean(), "share_b": b.mean(), "diff": diff, "ci_low": low,
-                             "ci_high": high, "resolved": bool(low > 0 or high < 0)})
+                             "ci_high": high, "resolved": bool(low > 0 or high < 0),
+                             "precise_share": precise_share, "agile_share": agile_share})
     return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+
+
+def mechanism_sentence(task: str, comparisons: pd.DataFrame) -> str | None:
+    """Whether ``task``'s ablations fail where the paper says (without precise segments, grasping
+    and fine alignment; without agile ones, obstacle avoidance): one sentence, or None where no
+    ablation was compared with B2.
+
+    An ablation's extra failures count for the mechanism where they stop before a phase whose way
+    in the demos is richer in the saliency class it removed than in the other (``precise_share``
+    against ``agile_share``); only resolved increases count.
+    """
+    of_task = comparisons[comparisons["task"] == task]
+    parts = []
+    for ablation, reference, removed in ABLATIONS:
+        rows = of_task[(of_task["dataset_a"] == ablation) & (of_task["dataset_b"] == reference)]
+        if rows.empty:
+            continue
+        other = "agile" if removed == "precise" else "precise"
+        more = rows[rows["resolved"] & (rows["diff"] > 0)]
+        if more.empty:
+            parts.append(f"{ablation} − {reference}: no resolved increase of failures at any phase, so the "
+                         f"mechanism is not shown")
+            continue
+        shares = [(r.get(f"{removed}_share", np.nan), r.get(f"{other}_share", np.nan)) for _, r in more.iterrows()]
+        where = [f"{100 * r['diff']:+.1f} pp {stop_words(task, r.stopped_after)} [{100 * r.ci_low:+.1f}, "
+                 f"{100 * r.ci_high:+.1f}]" + ("" if np.isnan(mine) else
+                                                f" ({100 * mine:.0f}% {removed}, {100 * theirs:.0f}% {other} frames "
+                                                "on the demos' way to the next phase)")
+                 for (_, r), (mine, theirs) in zip(more.iterrows(), shares)]
+        if any(np.isnan(mine) for mine, _ in shares):
+            verdict = "not read by phase (no phase skill shares)"
+        else:
+            fits = [mine > theirs for mine, theirs in shares]
+            verdict = ("where the paper's mechanism says" if all(fits) else
+                       "partly where the paper's mechanism says" if any(fits) else
+                       "not where the paper's mechanism says")
+        parts.append(f"{ablation} − {reference} fails more " + "; ".join(where) + f": {verdict} "
+                     f"(without {removed} segments, more failures on the way to {removed} phases)")
+    return "Mechanism: " + "; ".join(parts) + "." if parts else None
 
 
 def task_paragraph(task: str, table: pd.DataFrame, comparisons: pd.DataFrame | None = None) -> str:
@@ -148,4 +232,7 @@ def task_paragraph(task: str, table: pd.DataFrame, comparisons: pd.DataFrame | N
             text += " Resolved differences in where episodes fail: " + "; ".join(lines) + "."
         else:
             text += " No difference between compared datasets in where episodes fail is resolved."
+        mechanism = mechanism_sentence(task, comparisons)
+        if mechanism:
+            text += " " + mechanism
     return text

@@ -54,13 +54,15 @@ def quaternion_slices(keys: Sequence[str], key_dims: Mapping[str, int],
 
 def rotation_6d(quaternions: np.ndarray) -> np.ndarray:
     """(..., 4) quaternions (x, y, z, w; robosuite's order) to (..., 6): the first two columns of
-    their rotation matrices, column by column. Quaternions need not be normalised."""
+    their rotation matrices, column by column. Quaternions need not be normalised; an all-zero
+    one (robosuite's value where it has none) gives zeros."""
     q = np.asarray(quaternions, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.divide(q, norm, out=np.zeros_like(q), where=norm > 0)
     x, y, z, w = np.moveaxis(q, -1, 0)
     first = [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)]
     second = [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)]
-    return np.stack(first + second, axis=-1)
+    return np.where(norm > 0, np.stack(first + second, axis=-1), 0.0)
 
 
 def to_features(values: np.ndarray, slices: Sequence[tuple[int, int]]) -> np.ndarray:

@@ -166,11 +166,16 @@ def reset_to_seed(env, seed: int) -> dict:
     ``numpy.random.default_rng(seed)``'s state, then the environment resets: softly (the
     simulator only) when the task's model does not depend on the seed, else with a rebuilt
     model. The state depends on ``seed`` alone, not on the environment's past episodes, so one
-    environment serves many episodes without the cost of ``make_env``.
+    environment serves many episodes without the cost of ``make_env``. The observation is complete:
+    robosuite's own reset returns the object-to-hand observables of Can, Square and Tool Hang as
+    zeros.
     """
     env.rng.bit_generator.state = np.random.default_rng(int(seed)).bit_generator.state
     env.hard_reset = ENV_TO_TASK[type(env).__name__].model_from_seed
-    return env.reset()
+    env.reset()
+    # reset's own pass leaves the relational observables (object-to-eef pose) at zero; a forced
+    # update, their cache filled, returns what a demo's first frame records (see restore)
+    return env._get_observations(force_update=True)
 
 
 def object_layout(env, raw: dict | None = None) -> list[tuple[str, int]]:

@@ -17,6 +17,7 @@ def test_rotation_6d_is_the_first_two_matrix_columns_and_the_same_for_q_and_minu
     np.testing.assert_allclose(rotation_6d(q), expected, atol=1e-12)
     np.testing.assert_allclose(rotation_6d(-q), expected, atol=1e-12)
     np.testing.assert_allclose(rotation_6d(3 * q), expected, atol=1e-12)  # not normalised
+    assert not rotation_6d(np.zeros((2, 4))).any()  # robosuite's zeros where it has no value
 
 
 def test_quaternions_are_found_in_keys_and_inside_object():

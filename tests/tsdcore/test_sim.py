@@ -45,3 +45,21 @@ def test_lift_needs_its_model_rebuilt():
         assert not np.array_equal(sim.sim_state(env), reference)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("task", ["can", "square", "tool_hang"])
+def test_the_first_observation_of_an_episode_is_complete(task):
+    """robosuite's reset leaves the object-to-hand observables at zero; reset_to_seed's
+    observation has them, as the first frame of a demo started through restore has."""
+    env = sim.make_env(sim.env_args_for(task), seed=0)
+    try:
+        env.rng.bit_generator.state = np.random.default_rng(3).bit_generator.state
+        bare = sim.low_dim_obs(env.reset())["object"]
+        first = sim.low_dim_obs(sim.reset_to_seed(env, 3))["object"]
+        assert not bare[:7].any() and first[:7].any()  # the hand-relative position and quaternion
+        np.testing.assert_array_equal(sim.low_dim_obs(env._get_observations(force_update=True))["object"], first)
+        # the recorder's path (a scene rebuilt from its XML: equal to float32 precision)
+        np.testing.assert_allclose(sim.restore(env, sim.model_xml(env), sim.sim_state(env))["object"], first,
+                                   atol=1e-6)
+    finally:
+        env.close()

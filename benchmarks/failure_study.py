@@ -48,6 +48,8 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "obs1": ({"n_obs_steps": 1}, {}),
     "h32": ({"horizon": 32, "n_action_steps": 16}, {}),
     "rot6d": ({"rotations": "rotation_6d"}, {}),
+    "rot6d_steps2x": ({"rotations": "rotation_6d", "train_steps": "2x"}, {}),
+    "rot6d_w64": ({"rotations": "rotation_6d", "down_dims": (64, 128, 256)}, {}),
 }
 # Settings that do not change what a training computes.
 BOOKKEEPING = ("checkpoint_every", "log_every", "device", "num_threads")
@@ -71,9 +73,13 @@ def pipeline_recipe(task: str) -> dict:
 
 
 def training_config(task: str, variant: Variant, seed: int):
+    """The variant's training: the pipeline's recipe with its changes ("2x" doubles the recipe's
+    ``train_steps``)."""
     from policy.config import PolicyConfig
 
-    return PolicyConfig.from_dict({**pipeline_recipe(task), **variant.policy, "seed": seed, "num_threads": 1})
+    recipe = {**PolicyConfig().to_dict(), **pipeline_recipe(task)}
+    changes = {k: 2 * recipe[k] if v == "2x" else v for k, v in variant.policy.items()}
+    return PolicyConfig.from_dict({**pipeline_recipe(task), **changes, "seed": seed, "num_threads": 1})
 
 
 def _same_training(a: dict, b: dict) -> bool:

@@ -212,7 +212,7 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
                                                            hatch=hatch, linewidth=0.4)
         ax.legend(list(handles.values()), list(handles), loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2,
                   frameon=False, fontsize=8)
-    fig.suptitle("How episodes end: the furthest phase of each failure (colour) and how it ended (hatch)",
+    fig.suptitle("How episodes end: the furthest phase of each failure (colour)\nand how it ended (hatch)",
                  fontsize=10)
     fig.tight_layout()
     return fig

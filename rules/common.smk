@@ -285,9 +285,14 @@ def dataset_targets():
     )
 
 
-def policy_datasets():
-    """Built datasets that get policies: those of datasets.names in policy.datasets (null: all)."""
-    wanted = config["policy"]["datasets"]
+def policy_datasets(task):
+    """Built datasets of ``task`` that get policies: those of datasets.names in the task's
+    policy.tasks.<task>.datasets where given, else in policy.datasets (null: all)."""
+    wanted = lookup(
+        dpath=f"policy/tasks/{task}/datasets",
+        within=config,
+        default=config["policy"]["datasets"],
+    )
     return [name for name in DATASET_NAMES if wanted is None or name in wanted]
 
 
@@ -296,7 +301,7 @@ def eval_targets():
     return [
         rules.evaluate_policy.output.outcomes.format(task=task, name=name, seed=seed)
         for task in TASKS
-        for name in policy_datasets()
+        for name in policy_datasets(task)
         for seed in policy_seeds(name)
     ]
 

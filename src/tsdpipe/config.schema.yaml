@@ -272,7 +272,8 @@ properties:
       tasks:
         description: >
           Per-task settings: `params` are merged over policy.params for that task's trainings
-          (e.g. {can: {params: {train_steps: 8000}}}), `episodes` replaces policy.episodes.
+          (e.g. {can: {params: {train_steps: 8000}}}), `episodes` replaces policy.episodes,
+          `datasets` replaces policy.datasets ([]: no policies for that task).
         type: object
         propertyNames: {$ref: "#/properties/tasks/items"}
         additionalProperties:
@@ -286,6 +287,11 @@ properties:
             episodes:
               $ref: "#/$defs/episodes"
               description: Evaluation episodes per (dataset, seed) of this task.
+            datasets:
+              description: Datasets of this task that get policies, in place of policy.datasets.
+              type: [array, "null"]
+              uniqueItems: true
+              items: {$ref: "#/properties/datasets/properties/names/items"}
         default: {}
       eval_workers:
         description: Worker processes of one evaluation (episodes are split over them; part of the result's identity).

@@ -133,3 +133,8 @@ def test_policy_datasets_limit_the_trainings_not_the_datasets(tmp_path, snakemak
     # a listed dataset that the run does not build gets no policy (B3 is not among smoke's datasets)
     trained, _ = trained_and_built("{datasets: [B3, B2]}")
     assert trained == {"B2"}
+    # a task's own list replaces policy.datasets for it; [] trains none of its datasets
+    trained, built = trained_and_built("{datasets: [B2, B1], tasks: {lift: {datasets: [B1]}}}")
+    assert trained == {"B1"} and {"B1", "B2"} <= built
+    trained, built = trained_and_built("{tasks: {lift: {datasets: []}}}")
+    assert trained == set() and {"B1", "B2"} <= built

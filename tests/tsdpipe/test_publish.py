@@ -77,6 +77,9 @@ def test_the_blocks_are_filled_from_the_tables_with_the_verdict_and_figures(run)
     # every failure lost the can after lifting it (3 of Can's 6 phases): progress halves the differences
     assert "In progress through the phases, B2 − B3 -21." in text and "; B2 − B1 +0.4 pp [" in text
     assert "![paired differences of success and progress](docs/figures/comparisons.png)" in text
+    # the claim's two differences in both measures, our frames beside the paper's
+    row = next(line for line in text.splitlines() if line.startswith("| can | -42.5 ["))
+    assert row.count("*") == 2 and "| 750 / 1000 | 13321 / 23207, 92.0% / 93.7% |" in row  # B2 − B3 resolved twice
 
     details = results_page.read_text()
     assert "#### can" in details and "| frames | 750 | 750 | 1000 |" in details

@@ -11,8 +11,10 @@ with the block NAME made from the run's tables, and copies the figures the block
 ``docs/figures/``. Blocks:
 
 ``glance``
-    per task, the pooled success of every trained dataset with its interval, and one sentence
-    on the paper's question (condensed B2 against full B3 and random B1), plus the forest plot.
+    per task, the pooled success of every trained dataset with its interval, one sentence on the
+    paper's question (condensed B2 against full B3 and random B1) and a table of those two
+    differences in success and in progress, with the frames of B2 and B3 beside the paper's
+    (:data:`PAPER_RESULTS`), plus the forest plot.
 ``details``
     everything ``summary.md`` says (frames, success, every comparison, how episodes failed),
     with the failure-class figure.
@@ -31,12 +33,15 @@ import shutil
 from pathlib import Path
 
 import pandas as pd
+import yaml
 
 from tsdpipe.datasets.registry import DATASETS
 from tsdpipe.reports.comparisons import read_comparisons
 from tsdpipe.reports.tables import pooled_success, read_failure_table, summary_markdown
 
 BLOCKS = ("glance", "details")
+# The paper's reported frames and success of B2 and B3, per task (where it reports them).
+PAPER_RESULTS = yaml.safe_load((Path(__file__).with_name("paper_results.yaml")).read_text())
 FIGURES = {"glance": "comparisons.png", "details": "failures.png"}
 MARKER = re.compile(r"(<!-- generated: (?P<name>\w+) \(python -m tsdpipe\.reports publish\) -->\n)"
                     r"(?P<body>.*?)"
@@ -111,6 +116,33 @@ def glance_table(success: pd.DataFrame) -> list[str]:
     return lines
 
 
+def claim_table(comparisons: pd.DataFrame, frames: pd.DataFrame) -> list[str]:
+    """Markdown rows: per task with B1, B2 and B3 compared, B2 − B3 and B2 − B1 in success and in
+    progress (pp, 95% interval, * where resolved), and the frames of B2 and B3, ours and the paper's."""
+    def cell(rows, a, b, metric):
+        hit = rows[(rows["dataset_a"] == a) & (rows["dataset_b"] == b) & (rows["metric"] == metric)]
+        if hit.empty:
+            return "–"
+        r = hit.iloc[0]
+        return f"{_pp(r['diff'])} [{_pp(r.ci_low)}, {_pp(r.ci_high)}]" + ("*" if r.resolved else "")
+
+    lines = ["| task | B2 − B3 success | B2 − B3 progress | B2 − B1 success | B2 − B1 progress | frames B2 / B3 "
+             "| paper: frames B2 / B3, success B2 / B3 |", "|---|---|---|---|---|---|---|"]
+    for task in sorted(comparisons["task"].unique()):
+        rows = comparisons[comparisons["task"] == task]
+        counts = frames[frames["task"] == task].set_index("dataset")["frames"]
+        ours = " / ".join(str(int(counts[n])) if n in counts.index else "–" for n in ("B2", "B3"))
+        paper = PAPER_RESULTS.get(task)
+        theirs = (f"{paper['B2']['frames']} / {paper['B3']['frames']}, {paper['B2']['success']:.1f}% / "
+                  f"{paper['B3']['success']:.1f}%" if paper else "not reported per dataset")
+        cells = [cell(rows, a, b, m) for a, b in (("B2", "B3"), ("B2", "B1")) for m in ("success", "progress")]
+        if cells[0] == "–" and cells[2] == "–":
+            continue
+        lines.append(f"| {task} | " + " | ".join(cells) + f" | {ours} | {theirs} |")
+    return lines + ["", "*Differences in percentage points with 95% paired intervals; * resolved (the interval "
+                        "excludes 0).*"]
+
+
 def provenance(manifest: dict | None, success: pd.DataFrame) -> str:
     seeds = ", ".join(str(s) for s in sorted(success["eval_seed"].unique()))
     episodes = ", ".join(str(e) for e in sorted(success["episodes"].unique()))
@@ -140,6 +172,7 @@ def blocks(run: dict, figure_link: str) -> dict[str, str]:
     note = provenance(run["manifest"], success)
     glance = [note, "", *glance_table(success), ""]
     glance += [f"- {verdict(task, comparisons)}" for task in sorted(success["task"].unique())]
+    glance += ["", *claim_table(comparisons, run["frames"])]
     glance += ["", f"![paired differences of success and progress]({figure_link}/{FIGURES['glance']})"]
     summary = summary_markdown(run["frames"], success, comparisons, run["failures"], run["failure_comparisons"])
     summary = re.sub(r"^# Summary\n\n", "", summary).replace("\n## ", "\n#### ")

@@ -1,8 +1,12 @@
 # All five simulated tasks of the paper (Lift, Can, Square, Tool Hang, Transport): demonstrations,
-# TSD, every dataset, the frame table and the TSD figures, without training (a CPU policy is not
-# expected to learn Tool Hang or Transport; docs/experts.md, "The five experts"). config.yaml is read first; this
-# file sets the tasks, its own output folders and no policies.
+# TSD, every dataset, the frame table and the TSD figures for each, and policies for the tasks with a
+# competent CPU recipe: Lift, Can and Square get A1-A3 (one training seed) and B1-B3 (three), as the
+# default run does (config.yaml is read first; this file sets the tasks, Square's recipe and which
+# tasks are only built). One run, resumable from its cache (docs/operations.md, "A run over days").
 #   make all CONFIG=configs/five_tasks.yaml
+# Left out of training, and why (docs/studies.md):
+#   transport: no recipe trained here yet (its floor: B3 >= 50% at <= 60 CPU-min per policy);
+#   tool_hang: no recipe is expected to learn it on a CPU (no floor).
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
 # each for Transport and Tool Hang here (docs/datasets.md, "Dataset expansion");
 # --config 'datasets={expansion: {held_out_share: 0.2}}' records a fifth of that.
@@ -11,4 +15,8 @@ results_dir: results/five_tasks
 figures_dir: figures/five_tasks
 
 policy:
-  datasets: []
+  tasks:
+    # the development seed's best Square point: 6-D rotations (docs/studies.md, "What the policies saw")
+    square: {params: {train_steps: 5000, rotations: rotation_6d}}
+    transport: {datasets: []}
+    tool_hang: {datasets: []}

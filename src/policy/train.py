@@ -299,6 +299,20 @@ def _step(state: TrainingState, cfg: PolicyConfig, dataset: SequenceDataset, tim
     return value
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere): trainings are
+    bit-identical for a seed on one kind of CPU only, so train.json says which one made it."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def _loss_curve(losses: list[float], every: int) -> list[list[float]]:
     """[[last step of each block of ``every`` steps, mean loss of the block], ...]."""
     return [[min(i + every, len(losses)), float(np.mean(losses[i:i + every]))] for i in range(0, len(losses), every)]
@@ -385,6 +399,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         "loss_curve_every": cfg.log_every,
         "ema_decay_final": state.ema.decay,
         "device": str(device),
+        "cpu": cpu_model(),
         "torch_threads": torch.get_num_threads(),
         "parameters": count_parameters(state.policy.unet),
         "dataset": dataset.summary(),

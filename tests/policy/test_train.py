@@ -33,6 +33,10 @@ def test_training_is_deterministic(demo_file, tmp_path):
     for key in ("steps", "samples_per_s", "wall_s", "final_loss", "loss_curve", "config", "time_share"):
         assert key in summary
     assert summary["steps"] == 8 and summary["config"]["down_dims"] == [16, 32]
+    # the CPU that made it (trainings are bit-identical on one kind only), left out of the
+    # manifest's run-independent digest like the timings
+    from tsdpipe.reports.tables import TIMING_KEYS
+    assert summary["cpu"] and summary["cpu"] != "unknown" and "cpu" in TIMING_KEYS
 
 
 def test_kill_and_resume_equals_uninterrupted(demo_file, tmp_path):

@@ -143,9 +143,9 @@ def git_version(repo: Path) -> dict:
     return {"commit": commit, "dirty": bool(status) if status is not None else None}
 
 
-# Top-level fields of the stages' JSON outputs that record how long something took: they differ
-# between two runs of the same code on the same data.
-TIMING_KEYS = frozenset({
+# Top-level fields of the stages' JSON outputs that record how long something took (or on which
+# CPU): they differ between two runs of the same code on the same data.
+TIMING_KEYS = frozenset({"cpu",
     "wall_s", "wall_s_this_run", "detect_s", "env_s", "env_setup_s", "policy_s",
     "env_steps_per_s", "env_steps_per_s_per_worker", "policy_over_env_time", "policy_time_share",
     "samples_per_s", "steps_per_s", "time_share", "sim_seconds", "sim_seconds_per_held_out_demo",

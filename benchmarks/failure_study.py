@@ -77,9 +77,10 @@ def training_config(task: str, variant: Variant, seed: int):
     ``train_steps``)."""
     from policy.config import PolicyConfig
 
-    recipe = {**PolicyConfig().to_dict(), **pipeline_recipe(task)}
-    changes = {k: 2 * recipe[k] if v == "2x" else v for k, v in variant.policy.items()}
-    return PolicyConfig.from_dict({**pipeline_recipe(task), **changes, "seed": seed, "num_threads": 1})
+    recipe = pipeline_recipe(task)
+    full = {**PolicyConfig().to_dict(), **recipe}
+    changes = {k: 2 * full[k] if v == "2x" else v for k, v in variant.policy.items()}
+    return PolicyConfig.from_dict({**recipe, **changes, "seed": seed, "num_threads": 1})
 
 
 def _same_training(a: dict, b: dict) -> bool:

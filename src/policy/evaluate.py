@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.rotations import to_features
 from tsdcore import phases, robomimic_io, sim
 from tsdcore.cli_util import write_json
 from tsdcore.interrupts import die_with_parent
@@ -70,8 +71,6 @@ class _ObservationReader:
         if len(vector) != self.recorded_dim:
             raise ValueError(f"the environment's observation has {len(vector)} values where the policy was "
                              f"trained on {self.recorded_dim}")
-        from policy.rotations import to_features
-
         return to_features(vector[None], self.slices)[0]
 
 

@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-QUATERNION_SIZE, ROTATION_6D_SIZE = 4, 6
+QUATERNION_SIZE = 4
 
 
 def quaternion_slices(keys: Sequence[str], key_dims: Mapping[str, int],

@@ -178,11 +178,11 @@ def reset_to_seed(env, seed: int) -> dict:
     return env._get_observations(force_update=True)
 
 
-def object_layout(env, raw: dict | None = None) -> list[tuple[str, int]]:
+def object_layout(env) -> list[tuple[str, int]]:
     """``(observable, size)`` of each part of the ``object`` observation (robosuite's
     ``object-state``), in the order robosuite concatenates them: its active and enabled
-    observables of modality ``object``. ``raw``: an observation of ``env`` (reset if not given)."""
-    raw = env.reset() if raw is None else raw
+    observables of modality ``object`` (sizes read from a reset of ``env``)."""
+    raw = env.reset()
     parts = [(name, int(np.asarray(raw[name]).size)) for name, observable in env._observables.items()
              if observable.modality == "object" and observable.is_enabled() and observable.is_active()]
     if sum(size for _, size in parts) != np.asarray(raw["object-state"]).size:

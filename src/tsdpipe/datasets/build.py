@@ -80,9 +80,10 @@ def kept_segments(demo_file: str | Path, names: Sequence[str], keep: Sequence[np
                 sources.append(name)
                 continue
             if layout == "joined":
-                joined = _take_frames(demo, np.flatnonzero(mask), name)
+                frames = np.flatnonzero(mask)
+                joined = _take_frames(demo, frames, name)
                 if len(runs) > 1:  # a demo kept in one run is a segment: nothing joined to mark
-                    joined.source_frames = np.flatnonzero(mask)
+                    joined.source_frames = frames
                 segments_out.append(joined)
                 sources.append(name)
                 continue

@@ -92,11 +92,12 @@ def _phase_skills(items) -> dict:
     for task, replay_path, saliency_path in items or []:
         replay = read_json(replay_path)
         names, precise, agile, _ = read_masks(saliency_path)
+        if not isinstance(replay, dict) or "demos" not in replay or "per_demo" not in replay:
+            raise ValueError(f"{replay_path}: not a replay report (no demos and per_demo)")
         index = {name: i for i, name in enumerate(names)}
-        missing = [name for name in replay.get("demos", []) if name not in index]
-        if missing or "per_demo" not in replay:
-            raise ValueError(f"{replay_path}: demos {missing[:3]} are not in {saliency_path}" if missing else
-                             f"{replay_path}: not a replay report (no per_demo)")
+        missing = [name for name in replay["demos"] if name not in index]
+        if missing:
+            raise ValueError(f"{replay_path}: demos {missing[:3]} are not in {saliency_path}")
         order = [index[name] for name in replay["demos"]]
         skills[task] = phase_skill_shares(task, [r["phase_steps"] for r in replay["per_demo"]],
                                           [precise[i] for i in order], [agile[i] for i in order])

@@ -192,17 +192,22 @@ def read_comparisons(path) -> pd.DataFrame:
     return table
 
 
-def _difference(row) -> str:
-    pp = lambda x: f"{100 * x:+.1f}"  # noqa: E731
+def pp(x: float) -> str:
+    """A fraction as signed percentage points, one decimal: ``+12.3``."""
+    return f"{100 * x:+.1f}"
+
+
+def difference_text(row) -> str:
+    """``-17.3 pp [-28.2, -6.8], resolved`` from a comparisons.csv row."""
     state = "resolved" if row.resolved else "not resolved"
-    return f"{row.metric} {pp(row['diff'])} pp [{pp(row.ci_low)}, {pp(row.ci_high)}], {state}"
+    return f"{pp(row['diff'])} pp [{pp(row.ci_low)}, {pp(row.ci_high)}], {state}"
 
 
 def sentence(rows: pd.DataFrame) -> str:
     """One line of the summary on one comparison: its rows of every metric (same task and pair),
     each difference with its interval, and which of the measures resolve it."""
     first = rows.iloc[0]
-    head = (f"{first.dataset_a} − {first.dataset_b}: " + "; ".join(_difference(r) for _, r in rows.iterrows())
+    head = (f"{first.dataset_a} − {first.dataset_b}: " + "; ".join(f"{r.metric} {difference_text(r)}" for _, r in rows.iterrows())
             + f" (95% intervals; seeds {first.seeds}, {first.episodes} shared episodes)")
     resolved = rows[rows["resolved"]]
     if resolved.empty:

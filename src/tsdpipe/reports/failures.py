@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from tsdcore.phases import FAILURE_CLASSES, START, phases_of
-from tsdpipe.reports.comparisons import COMPARISONS, outcome_matrix, paired_bootstrap
+from tsdpipe.reports.comparisons import COMPARISONS, outcome_matrix, paired_bootstrap, pp
 from tsdpipe.datasets.registry import sort_by_dataset
 
 SUCCESS, UNCLASSIFIED = "success", "unclassified"
@@ -190,10 +190,9 @@ def mechanism_sentence(task: str, comparisons: pd.DataFrame) -> str | None:
                          f"mechanism is not shown")
             continue
         shares = [(r.get(f"{removed}_share", np.nan), r.get(f"{other}_share", np.nan)) for _, r in more.iterrows()]
-        where = [f"{100 * r['diff']:+.1f} pp {stop_words(task, r.stopped_after)} [{100 * r.ci_low:+.1f}, "
-                 f"{100 * r.ci_high:+.1f}]" + ("" if np.isnan(mine) else
-                                                f" ({100 * mine:.0f}% {removed}, {100 * theirs:.0f}% {other} frames "
-                                                "on the demos' way to the next phase)")
+        where = [f"{pp(r['diff'])} pp {stop_words(task, r.stopped_after)} [{pp(r.ci_low)}, {pp(r.ci_high)}]"
+                 + ("" if np.isnan(mine) else f" ({100 * mine:.0f}% {removed}, {100 * theirs:.0f}% {other} frames "
+                                              "on the demos' way to the next phase)")
                  for (_, r), (mine, theirs) in zip(more.iterrows(), shares)]
         if any(np.isnan(mine) for mine, _ in shares):
             verdict = "not read by phase (no phase skill shares)"
@@ -227,8 +226,8 @@ def task_paragraph(task: str, table: pd.DataFrame, comparisons: pd.DataFrame | N
     if comparisons is not None:
         resolved = comparisons[(comparisons["task"] == task) & comparisons["resolved"]]
         if len(resolved):
-            lines = [f"{r.dataset_a} − {r.dataset_b} {100 * r['diff']:+.1f} pp {stop_words(task, r.stopped_after)} "
-                     f"[{100 * r.ci_low:+.1f}, {100 * r.ci_high:+.1f}]" for _, r in resolved.iterrows()]
+            lines = [f"{r.dataset_a} − {r.dataset_b} {pp(r['diff'])} pp {stop_words(task, r.stopped_after)} "
+                     f"[{pp(r.ci_low)}, {pp(r.ci_high)}]" for _, r in resolved.iterrows()]
             text += " Resolved differences in where episodes fail: " + "; ".join(lines) + "."
         else:
             text += " No difference between compared datasets in where episodes fail is resolved."

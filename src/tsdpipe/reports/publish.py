@@ -36,7 +36,7 @@ import pandas as pd
 import yaml
 
 from tsdpipe.datasets.registry import DATASETS
-from tsdpipe.reports.comparisons import read_comparisons
+from tsdpipe.reports.comparisons import difference_text, pp, read_comparisons
 from tsdpipe.reports.tables import pooled_success, read_failure_table, summary_markdown
 
 BLOCKS = ("glance", "details")
@@ -48,14 +48,9 @@ MARKER = re.compile(r"(<!-- generated: (?P<name>\w+) \(python -m tsdpipe\.report
                     r"(<!-- end generated: (?P=name) -->)", re.S)
 
 
-def _pp(x: float) -> str:
-    return f"{100 * x:+.1f}"
-
-
 def _difference(row, a: str, b: str) -> str:
     """``B2 − B3 −17.3 pp [−28.2, −6.8], resolved`` from the comparisons.csv row of ``a - b``."""
-    state = "resolved" if row.resolved else "not resolved"
-    return f"{a} − {b} {_pp(row['diff'])} pp [{_pp(row.ci_low)}, {_pp(row.ci_high)}], {state}"
+    return f"{a} − {b} {difference_text(row)}"
 
 
 def _claim(full, rand) -> str:
@@ -124,7 +119,7 @@ def claim_table(comparisons: pd.DataFrame, frames: pd.DataFrame) -> list[str]:
         if hit.empty:
             return "–"
         r = hit.iloc[0]
-        return f"{_pp(r['diff'])} [{_pp(r.ci_low)}, {_pp(r.ci_high)}]" + ("*" if r.resolved else "")
+        return f"{pp(r['diff'])} [{pp(r.ci_low)}, {pp(r.ci_high)}]" + ("*" if r.resolved else "")
 
     lines = ["| task | B2 − B3 success | B2 − B3 progress | B2 − B1 success | B2 − B1 progress | frames B2 / B3 "
              "| paper: frames B2 / B3, success B2 / B3 |", "|---|---|---|---|---|---|---|"]

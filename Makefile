@@ -50,6 +50,7 @@ $(LEROBOT_STAMP): tests/lerobot_compat/requirements.lock
 	@sha256sum $< | cut -d' ' -f1 | tr -d '\n' > $@
 
 test: venv $(LEROBOT_STAMP)
+	.ci/gl-libs
 	python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 # Starts SLURM daemons on 127.0.0.1 (installing them with apt if missing), stops them at the end.

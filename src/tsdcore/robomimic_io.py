@@ -8,7 +8,9 @@ Layout (robomimic v0.3 / v1.5 datasets)::
         rewards   (T,)   float
         dones     (T,)   int
         states    (T, S) float   flattened MuJoCo state before each action
-        obs/<key>       (T, ...)  observation before each action
+        obs/<key>       (T, ...)  observation before each action; camera images as
+                                  obs/<camera>_image (T, H, W, 3) uint8, upright, one
+                                  gzip-compressed chunk per frame
         next_obs/<key>  (T, ...)  observation after each action
       demo_1/ ...
     mask/train, mask/valid     arrays of demo names (bytes), robomimic "filter keys"
@@ -179,6 +181,14 @@ def read_obs_key(path: str | Path, key: str) -> list[np.ndarray]:
     return out
 
 
+IMAGE_COMPRESSION_LEVEL = 4  # gzip level of camera images
+
+
+def is_image(value: np.ndarray) -> bool:
+    """Whether an observation array holds images: (T, H, W, 3) uint8, Robomimic's ``<camera>_image``."""
+    return value.dtype == np.uint8 and value.ndim == 4 and value.shape[-1] == 3
+
+
 def _write_demo(group: h5py.Group, demo: Demo) -> None:
     group.create_dataset("actions", data=np.asarray(demo.actions, dtype=np.float64))
     group.create_dataset("states", data=np.asarray(demo.states, dtype=np.float64))
@@ -197,7 +207,12 @@ def _write_demo(group: h5py.Group, demo: Demo) -> None:
     for sub, values in (("obs", demo.obs), ("next_obs", demo.next_obs)):
         g = group.create_group(sub)
         for key, value in values.items():
-            g.create_dataset(key, data=np.asarray(value))
+            value = np.asarray(value)
+            if is_image(value):  # a frame per chunk, compressed: a window reads only its frames
+                g.create_dataset(key, data=value, chunks=(1, *value.shape[1:]), compression="gzip",
+                                 compression_opts=IMAGE_COMPRESSION_LEVEL, shuffle=False)
+            else:
+                g.create_dataset(key, data=value)
     group.attrs["num_samples"] = demo.num_samples
     group.attrs["model_file"] = demo.model_file
     for key, value in demo.attrs.items():
@@ -248,6 +263,18 @@ def read_mask(path: str | Path, key: str) -> list[str]:
         if "mask" not in f or key not in f["mask"]:
             raise KeyError(f"{path}: no filter key mask/{key}")
         return [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][key][()]]
+
+
+RENDERED_FROM = "rendered_from_sha256"  # data attribute of a copy with camera images: its source's sha256
+
+
+def kinematic_source_sha256(path: str | Path) -> str:
+    """The sha256 of the demo file whose recorded states ``path`` holds: that of the file it is a
+    copy of with camera images added (:mod:`tsdpipe.datasets.images`), else its own. TSD masks
+    computed from one hold for the other."""
+    with open_file(path) as f:
+        source = f["data"].attrs.get(RENDERED_FROM)
+    return str(source) if source else integrity.digest(path)
 
 
 def total_samples(path: str | Path) -> int:

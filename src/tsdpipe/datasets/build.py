@@ -142,13 +142,13 @@ def read_source(demo_file: str | Path, saliency_file: str | Path | None):
     """Demo names, lengths, precise and agile masks (all False without a saliency file), and the
     sha256 of the demo and saliency files.
 
-    The saliency file must have been computed from this very demo file (its recorded sha256 is
-    checked).
+    The saliency file must have been computed from this very demo file, or from the one it is a
+    copy of with camera images (its recorded sha256 is checked).
     """
     names = robomimic_io.list_demos(demo_file)
     if not names:
         raise ValueError(f"{demo_file}: no demos")
-    source_sha = integrity.digest(demo_file)
+    source_sha = robomimic_io.kinematic_source_sha256(demo_file)
     with robomimic_io.open_file(demo_file) as f:
         lengths_all = [int(f["data"][n].attrs["num_samples"]) for n in names]
     if saliency_file is None:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from tsdcore.cameras import CAMERAS, image_key
+
 DEFAULT_OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
 @dataclass
@@ -33,6 +35,18 @@ class PolicyConfig:
     rotations : how orientations enter the observation vector: ``"quaternion"`` as recorded, or
         ``"rotation_6d"``, every quaternion replaced by the first two columns of its rotation
         matrix (continuous where robosuite's quaternion signs flip; :mod:`policy.rotations`).
+
+    Observations
+    ------------
+    observations : ``"low_dim"`` (the ``obs_keys`` vector only) or ``"image"`` (the ``obs_keys``
+        vector and, per frame, the features of each camera's image; the demo file must hold
+        ``obs/<camera>_image``, :mod:`tsdpipe.datasets.images`).
+    cameras : the cameras an image policy sees, one encoder each (ignored for ``low_dim``).
+    image_encoder : ``"small_cnn"`` (CPU runs) or ``"resnet18"`` (ResNet-18 with GroupNorm, the
+        paper's), both ending in a spatial softmax (:mod:`policy.vision`).
+    crop_size : side of the image crop the encoder sees (pixels): random in training, centred in
+        rollouts.
+    image_features : features per camera and frame, concatenated to the observation vector.
 
     Network (1-D temporal conditional UNet)
     ---------------------------------------
@@ -83,6 +97,11 @@ class PolicyConfig:
     n_obs_steps: int = 2
     n_action_steps: int = 8
     rotations: str = "quaternion"
+    observations: str = "low_dim"
+    cameras: tuple[str, ...] = CAMERAS
+    image_encoder: str = "small_cnn"
+    crop_size: int = 76
+    image_features: int = 64
 
     down_dims: tuple[int, ...] = (32, 64, 128)
     kernel_size: int = 5
@@ -183,6 +202,15 @@ class PolicyConfig:
              "num_inference_steps must be in [1, num_train_timesteps]")
         need(self.lr_schedule in ("cosine", "constant"), "lr_schedule must be 'cosine' or 'constant'")
         need(self.rotations in ("quaternion", "rotation_6d"), "rotations must be 'quaternion' or 'rotation_6d'")
+        need(self.observations in ("low_dim", "image"), "observations must be 'low_dim' or 'image'")
+        if self.observations == "image":
+            from policy.vision import ENCODERS
+
+            need(len(self.cameras) > 0 and len(set(self.cameras)) == len(self.cameras),
+                 "cameras must name at least one camera, each once")
+            need(self.image_encoder in ENCODERS, f"image_encoder must be one of {ENCODERS}")
+            need(self.crop_size >= 16, "crop_size must be >= 16 pixels")
+            need(self.image_features >= 1, "image_features must be >= 1")
         need(self.batch_size >= 1 and self.train_steps >= 0, "batch_size >= 1 and train_steps >= 0")
         need(self.log_every >= 1, "log_every must be >= 1")
         need(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
@@ -190,6 +218,11 @@ class PolicyConfig:
         need(len(self.betas) == 2, "betas must have two values")
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def image_keys(self) -> tuple[str, ...]:
+        """The demo file's image observations an image policy reads (none for ``low_dim``)."""
+        return tuple(image_key(camera) for camera in self.cameras) if self.observations == "image" else ()
+
     def resolved_obs_keys(self, n_arms: int = 1) -> list[str]:
         """``obs_keys`` plus, for each further arm, the ``robotN_`` equivalents of ``robot0_`` keys."""
         keys = list(self.obs_keys)

@@ -52,11 +52,12 @@ class SequenceDataset:
     episode_starts, episode_lengths : (E,) int64 offsets into ``obs`` / ``actions``.
     windows : (W, 3) int64 rows ``(episode_start, episode_length, start)``, ``start`` relative
         to the episode (may be negative: padding before).
+    images : {key: (N, H, W, 3) uint8} camera images of every frame (the ``image_keys`` asked for).
     """
 
     def __init__(self, path: str | Path, obs_keys: Sequence[str], horizon: int, n_obs_steps: int,
                  n_action_steps: int, demo_names: Sequence[str] | None = None, rotations: str = "quaternion",
-                 object_layout: Sequence[tuple[str, int]] = ()):
+                 object_layout: Sequence[tuple[str, int]] = (), image_keys: Sequence[str] = ()):
         self.path = Path(path)
         self.obs_keys = list(obs_keys)
         self.horizon = int(horizon)
@@ -65,13 +66,15 @@ class SequenceDataset:
         self.env_args = robomimic_io.read_env_args(path)
         wanted = set(demo_names) if demo_names is not None else None
 
+        self.image_keys = list(image_keys)
         obs_parts, act_parts, lengths, names, anchors, joins = [], [], [], [], [], []
+        image_parts: dict[str, list[np.ndarray]] = {key: [] for key in self.image_keys}
         self.key_dims: dict[str, int] = {}
         self.n_empty_episodes = 0
         for name, demo in robomimic_io.iter_demos(path):
             if wanted is not None and name not in wanted:
                 continue
-            missing = [k for k in self.obs_keys if k not in demo.obs]
+            missing = [k for k in [*self.obs_keys, *self.image_keys] if k not in demo.obs]
             if missing:
                 raise KeyError(f"{self.path}: data/{name}/obs has no key {missing[0]!r} "
                                f"(has: {', '.join(sorted(demo.obs))})")
@@ -86,6 +89,13 @@ class SequenceDataset:
                                      f"other demos {self.key_dims[k]}")
                 parts.append(v)
             obs_parts.append(np.concatenate(parts, axis=1))
+            for key in self.image_keys:
+                image = np.asarray(demo.obs[key])
+                first = image_parts[key][0].shape[1:] if image_parts[key] else image.shape[1:]
+                if not robomimic_io.is_image(image) or image.shape[1:] != first or first[0] != first[1]:
+                    raise ValueError(f"{self.path}: data/{name}/obs/{key} is {image.dtype} {image.shape}, not "
+                                     "(T, S, S, 3) uint8 square images of one size")
+                image_parts[key].append(image)
             act_parts.append(np.asarray(demo.actions, dtype=np.float32).reshape(demo.num_samples, -1))
             lengths.append(demo.num_samples)
             names.append(name)
@@ -101,6 +111,11 @@ class SequenceDataset:
                                   if rotations == "rotation_6d" else [])
         self.obs = to_features(self.obs, self.quaternion_slices)
         self.actions = np.concatenate(act_parts, axis=0)
+        self.images = {key: np.concatenate(parts, axis=0) for key, parts in image_parts.items()}
+        sides = {images.shape[1] for images in self.images.values()}
+        if len(sides) > 1:
+            raise ValueError(f"{self.path}: the cameras' images differ in size ({sorted(sides)} pixels)")
+        self.image_size = sides.pop() if sides else None
         self.episode_lengths = np.asarray(lengths, dtype=np.int64)
         self.episode_starts = np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]).astype(np.int64)
         self.windows, self.n_short_episodes, self.n_unanchored_episodes = self._make_windows(anchors)
@@ -165,9 +180,13 @@ class SequenceDataset:
         return t + w[:, 0:1]
 
     def get(self, window_ids) -> dict[str, np.ndarray]:
-        """Numpy windows: {"obs": (B, n_obs_steps, D), "action": (B, horizon, A)}."""
+        """Numpy windows: {"obs": (B, n_obs_steps, D), "action": (B, horizon, A)}, and where the
+        dataset has images "images": {key: (B, n_obs_steps, H, W, 3) uint8}."""
         idx = self.frame_indices(np.atleast_1d(window_ids))
-        return {"obs": self.obs[idx[:, : self.n_obs_steps]], "action": self.actions[idx]}
+        batch = {"obs": self.obs[idx[:, : self.n_obs_steps]], "action": self.actions[idx]}
+        if self.images:
+            batch["images"] = {key: images[idx[:, : self.n_obs_steps]] for key, images in self.images.items()}
+        return batch
 
     # ------------------------------------------------------------------ fast torch sampling
     def _tensors(self, device: torch.device):
@@ -178,6 +197,7 @@ class SequenceDataset:
                 torch.as_tensor(self.actions, device=device),
                 torch.as_tensor(self.windows, device=device),
                 torch.arange(self.horizon, device=device),
+                {name: torch.as_tensor(images, device=device) for name, images in self.images.items()},
             )
         return self._torch_cache[key]
 
@@ -189,11 +209,14 @@ class SequenceDataset:
         runs on ``device`` where the data is cached.
         """
         device = torch.device(device)
-        obs, actions, windows, steps = self._tensors(device)
+        obs, actions, windows, steps, images = self._tensors(device)
         ids = torch.randint(0, len(self.windows), (batch_size,), generator=generator).to(device)
         w = windows[ids]
         t = torch.minimum(torch.clamp(w[:, 2:3] + steps[None, :], min=0), w[:, 1:2] - 1) + w[:, 0:1]
-        return {"obs": obs[t[:, : self.n_obs_steps]], "action": actions[t]}
+        batch = {"obs": obs[t[:, : self.n_obs_steps]], "action": actions[t]}
+        if images:
+            batch["images"] = {key: frames[t[:, : self.n_obs_steps]] for key, frames in images.items()}
+        return batch
 
     def summary(self) -> dict:
         return {
@@ -207,6 +230,8 @@ class SequenceDataset:
             "empty_episodes": int(self.n_empty_episodes),
             "obs_keys": self.obs_keys,
             "quaternions_as_rotation_6d": len(self.quaternion_slices),
+            "image_keys": self.image_keys,
+            "image_size": self.image_size,
             "obs_dim": self.obs_dim,
             "action_dim": self.action_dim,
         }

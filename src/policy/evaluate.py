@@ -9,6 +9,8 @@ is built once per lockstep slot and reused for the slot's later episodes. An epi
 task's own success check (``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
 Every episode's record also says how far it got and, when it failed, how
 (:mod:`tsdcore.phases`: its furthest phase, the first step of each phase, the failure class).
+An image policy's cameras (only those) are rendered after the reset and every step by the
+renderer that made its training images (:mod:`tsdcore.cameras`), at the size it was trained on.
 
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
 lockstep; at every chunk boundary the policy is called once for all active environments, then
@@ -51,16 +53,28 @@ def episode_env_seed(episode: int, seed: int) -> int:
 
 
 class _ObservationReader:
-    """The policy's observation vector from a robosuite observation: the recorded keys of its
-    file's ``obs_keys``, concatenated, with the quaternions it was trained to see as 6-D
-    rotations converted (``quaternion_slices``, :mod:`policy.rotations`)."""
+    """The policy's observation of an environment: the vector of the recorded keys of its file's
+    ``obs_keys``, concatenated, with the quaternions it was trained to see as 6-D rotations
+    converted (``quaternion_slices``, :mod:`policy.rotations`), and for an image policy its
+    cameras' images (None otherwise)."""
 
-    def __init__(self, meta: dict):
+    def __init__(self, meta: dict, image_keys: tuple[str, ...] = (), environments: int = 1):
         self.keys = meta["obs_keys"]
         self.slices = [tuple(r) for r in meta.get("quaternion_slices", [])]
         self.recorded_dim = meta.get("recorded_obs_dim")
+        self.renderer = None
+        if image_keys:
+            from tsdcore import cameras
 
-    def __call__(self, raw: dict) -> np.ndarray:
+            settings = cameras.CameraSettings(tuple(cameras.camera_of_key(k) for k in image_keys),
+                                              int(meta["image_size"]))
+            self.renderer = cameras.CameraRenderer(settings, max_scenes=environments)
+
+    def __call__(self, raw: dict, env) -> tuple[np.ndarray, dict | None]:
+        images = self.renderer.render(env) if self.renderer is not None else None
+        return self.vector(raw), images
+
+    def vector(self, raw: dict) -> np.ndarray:
         obs = sim.low_dim_obs(raw)
         missing = [k for k in self.keys if k not in obs]
         if missing:
@@ -72,6 +86,20 @@ class _ObservationReader:
             raise ValueError(f"the environment's observation has {len(vector)} values where the policy was "
                              f"trained on {self.recorded_dim}")
         return to_features(vector[None], self.slices)[0]
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+
+
+def _policy_input(slots: list, image_keys: tuple[str, ...]) -> tuple[np.ndarray, dict | None]:
+    """The batched observation windows of ``slots``: (B, T_o, D) vectors and {key: (B, T_o, H,
+    W, 3)} images (None for a low-dim policy)."""
+    obs = np.stack([np.stack([vector for vector, _ in s.history]) for s in slots])
+    if not image_keys:
+        return obs, None
+    return obs, {key: np.stack([np.stack([images[key] for _, images in s.history]) for s in slots])
+                 for key in image_keys}
 
 
 def _render(env, size: int) -> np.ndarray:
@@ -86,7 +114,7 @@ def _write_gif(frames: list, path: Path, fps: int = 20) -> None:
 
 
 class _Slot:
-    def __init__(self, episode: int, seed: int, env, obs: np.ndarray, n_obs: int, record: bool, task: str):
+    def __init__(self, episode: int, seed: int, env, obs: tuple, n_obs: int, record: bool, task: str):
         self.episode, self.env_seed, self.env = episode, seed, env
         self.phases = phases.EpisodeTracker(task, env)
         self.noise = None  # the episode's own torch.Generator (set by the worker)
@@ -116,7 +144,7 @@ def _start_episode(episode: int, job: dict, read_obs: _ObservationReader, n_obs_
     if env is None:
         env = idle_envs.pop() if idle_envs else sim.make_env(job["env_args"])
         raw = sim.reset_to_seed(env, seed)
-    slot = _Slot(episode, seed, env, read_obs(raw), n_obs_steps, record, job["task"])
+    slot = _Slot(episode, seed, env, read_obs(raw, env), n_obs_steps, record, job["task"])
     if slot.frames is not None:
         slot.frames.append(_render(env, job.get("video_size", 256)))
     return slot
@@ -130,7 +158,7 @@ def _run_chunk(slot: _Slot, chunk: np.ndarray, read_obs: _ObservationReader, job
         slot.steps += 1
         taken += 1
         slot.phases.update(slot.env)
-        slot.history.append(read_obs(raw))
+        slot.history.append(read_obs(raw, slot.env))
         if slot.frames is not None:
             slot.frames.append(_render(slot.env, job.get("video_size", 256)))
         if sim.is_success(slot.env):
@@ -196,7 +224,8 @@ def run_episodes(job: dict) -> dict:
     if threads > 0:
         torch.set_num_threads(threads)
     policy, meta = load_policy(job["policy"], job.get("device", "auto"))
-    read_obs = _ObservationReader(meta)
+    image_keys = policy.cfg.image_keys
+    read_obs = _ObservationReader(meta, image_keys, environments=int(job["envs_per_worker"]))
 
     pending = deque(job["episodes"])
     slots: list[_Slot] = []
@@ -212,9 +241,10 @@ def run_episodes(job: dict) -> dict:
             slot.noise = torch.Generator(device=policy.device).manual_seed(slot.env_seed)
             slots.append(slot)
         t1 = time.perf_counter()
-        obs = torch.from_numpy(np.stack([np.stack(s.history) for s in slots]))
-        actions = policy.predict_action(obs, generator=[s.noise for s in slots],
-                                        num_inference_steps=job.get("num_inference_steps")).cpu().numpy()
+        obs, images = _policy_input(slots, image_keys)
+        actions = policy.predict_action(torch.from_numpy(obs), generator=[s.noise for s in slots],
+                                        num_inference_steps=job.get("num_inference_steps"),
+                                        images=images).cpu().numpy()
         inference_calls += 1
         t2 = time.perf_counter()
         env_steps += sum(_run_chunk(slot, chunk, read_obs, job) for slot, chunk in zip(slots, actions))
@@ -225,6 +255,7 @@ def run_episodes(job: dict) -> dict:
         t_env += time.perf_counter() - t2
     for env in idle_envs:
         env.close()
+    read_obs.close()
     return {"results": results, "notes": notes, "policy_s": t_policy, "env_s": t_env, "setup_s": t_setup,
             "env_steps": env_steps, "inference_calls": inference_calls,
             "wall_s": time.perf_counter() - t_start}

@@ -2,7 +2,8 @@
 
 Shapes: B batch, T_o = n_obs_steps, H = horizon, D observation features, A action features.
 The network maps a noisy normalized action sequence (B, H, A), a diffusion step (B,) and a
-global condition (B, T_o * D) to predicted noise (B, H, A).
+global condition (B, T_o * (D + K * F)) to predicted noise (B, H, A), where an image policy adds
+F features per frame for each of its K cameras (:mod:`policy.vision`; a low-dim policy has K = 0).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from policy import vision
 from policy.config import PolicyConfig
 
 
@@ -160,7 +162,8 @@ def _scheduler_kwargs(cfg: PolicyConfig) -> dict:
 
 
 class DiffusionPolicy(nn.Module):
-    """Normalizers + conditional UNet + DDPM training loss + DDIM sampling."""
+    """Normalizers + image encoders (image policies) + conditional UNet + DDPM training loss +
+    DDIM sampling."""
 
     def __init__(self, cfg: PolicyConfig, obs_dim: int, action_dim: int):
         super().__init__()
@@ -171,8 +174,13 @@ class DiffusionPolicy(nn.Module):
         self.action_dim = int(action_dim)
         self.obs_normalizer = MinMaxNormalizer(obs_dim)
         self.action_normalizer = MinMaxNormalizer(action_dim)
-        self.unet = ConditionalUnet1D(action_dim, obs_dim * cfg.n_obs_steps, cfg.down_dims,
+        frame_features = obs_dim + len(cfg.image_keys) * cfg.image_features
+        self.unet = ConditionalUnet1D(action_dim, frame_features * cfg.n_obs_steps, cfg.down_dims,
                                       cfg.kernel_size, cfg.n_groups, cfg.diffusion_step_embed_dim)
+        # made after the UNet, so a low-dim policy draws its initial weights as before
+        self.image_encoders = nn.ModuleDict(
+            {key: vision.make_encoder(cfg.image_encoder, cfg.crop_size, cfg.image_features)
+             for key in cfg.image_keys})
         self.train_scheduler = DDPMScheduler(**_scheduler_kwargs(cfg))
         self.sample_scheduler = DDIMScheduler(**_scheduler_kwargs(cfg), set_alpha_to_one=True, steps_offset=0)
         alphas = self.train_scheduler.alphas_cumprod.float()
@@ -187,23 +195,42 @@ class DiffusionPolicy(nn.Module):
         self.obs_normalizer.fit(obs)
         self.action_normalizer.fit(actions)
 
-    def _cond(self, obs: torch.Tensor) -> torch.Tensor:
-        """(B, >=T_o, D) raw observations -> (B, T_o * D) normalized, flattened condition."""
+    def _cond(self, obs: torch.Tensor, images: dict | None = None,
+              crop_generator: torch.Generator | None = None) -> torch.Tensor:
+        """Raw observations (B, >=T_o, D) and, for an image policy, ``images`` {key: (B, >=T_o, H,
+        W, 3) uint8} -> the (B, T_o * (D + K * F)) flattened condition: per frame the normalized
+        vector, then each camera's features. Crops are random where ``crop_generator`` is given."""
         obs = obs[:, : self.cfg.n_obs_steps]
-        return self.obs_normalizer.normalize(obs).reshape(obs.shape[0], -1)
+        frames = [self.obs_normalizer.normalize(obs)]
+        if self.image_encoders:
+            missing = [key for key in self.image_encoders if images is None or key not in images]
+            if missing:
+                raise KeyError(f"an image policy needs the images {missing[0]!r}")
+            for key, encoder in self.image_encoders.items():
+                x = torch.as_tensor(images[key], device=self.device)[:, : self.cfg.n_obs_steps]
+                x = vision.crop(vision.to_float(x), self.cfg.crop_size, crop_generator)
+                frames.append(encoder(x).reshape(*obs.shape[:2], -1))
+        return torch.cat(frames, dim=-1).reshape(obs.shape[0], -1)
 
     def compute_loss(self, batch: dict, generator: torch.Generator | None = None) -> torch.Tensor:
         """MSE of the predicted noise (or sample) for random diffusion steps.
 
-        batch : {"obs": (B, T_o, D), "action": (B, H, A)} raw (unnormalized) tensors.
-        generator : source of the noise and steps (on the model's device).
+        batch : {"obs": (B, T_o, D), "action": (B, H, A)} raw (unnormalized) tensors, and for an
+            image policy "images": {key: (B, T_o, H, W, 3) uint8}.
+        generator : source of the noise, the steps and the image crops (on the model's device).
         """
         obs = batch["obs"].to(self.device, torch.float32)
         action = self.action_normalizer.normalize(batch["action"].to(self.device, torch.float32))
-        cond = self._cond(obs)
+        cond = self._cond(obs, batch.get("images"), generator)
         b = action.shape[0]
         noise = torch.randn(action.shape, generator=generator, device=self.device)
         t = torch.randint(0, self.cfg.num_train_timesteps, (b,), generator=generator, device=self.device)
+        return self.denoising_loss(action, cond, noise, t)
+
+    def denoising_loss(self, action: torch.Tensor, cond: torch.Tensor, noise: torch.Tensor,
+                       t: torch.Tensor) -> torch.Tensor:
+        """The loss of normalized actions (B, H, A) under condition ``cond``, noised with ``noise``
+        (B, H, A) to diffusion steps ``t`` (B,): what :meth:`compute_loss` draws at random."""
         # Same as DDPMScheduler.add_noise, without its per-call dtype/device conversions.
         noisy = self.sqrt_alpha_bar[t, None, None] * action + self.sqrt_one_minus_alpha_bar[t, None, None] * noise
         pred = self.unet(noisy, t, cond)
@@ -212,15 +239,16 @@ class DiffusionPolicy(nn.Module):
 
     @torch.no_grad()
     def sample(self, obs: torch.Tensor, generator=None,
-               num_inference_steps: int | None = None) -> torch.Tensor:
-        """DDIM-denoise a full (B, H, A) raw action sequence conditioned on ``obs`` (B, T_o, D).
+               num_inference_steps: int | None = None, images: dict | None = None) -> torch.Tensor:
+        """DDIM-denoise a full (B, H, A) raw action sequence conditioned on ``obs`` (B, T_o, D)
+        (and an image policy's ``images``, {key: (B, T_o, H, W, 3) uint8}, centre-cropped).
 
         generator : one ``torch.Generator`` for the whole batch, or a sequence of B generators,
             one per row, so that a row's noise does not depend on which other rows share the
             batch (rollouts batch a varying set of episodes).
         """
         obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
-        cond = self._cond(obs)
+        cond = self._cond(obs, images)
         sched = self.sample_scheduler
         sched.set_timesteps(num_inference_steps or self.cfg.num_inference_steps, device=self.device)
         shape = (obs.shape[0], self.cfg.horizon, self.action_dim)
@@ -240,13 +268,14 @@ class DiffusionPolicy(nn.Module):
 
     @torch.no_grad()
     def predict_action(self, obs_window, generator=None,
-                       num_inference_steps: int | None = None) -> torch.Tensor:
-        """Actions to execute: (B, T_o, D) raw observation window -> (B, n_action_steps, A).
+                       num_inference_steps: int | None = None, images: dict | None = None) -> torch.Tensor:
+        """Actions to execute: (B, T_o, D) raw observation window (and ``images``, as for
+        :meth:`sample`) -> (B, n_action_steps, A).
 
         The executed actions start at the current (last observed) step, index T_o - 1 of the
         predicted horizon.
         """
-        seq = self.sample(obs_window, generator, num_inference_steps)
+        seq = self.sample(obs_window, generator, num_inference_steps, images)
         start = self.cfg.n_obs_steps - 1
         return seq[:, start: start + self.cfg.n_action_steps]
 
@@ -271,12 +300,13 @@ def resolve_device(name: str = "auto") -> torch.device:
 
 
 def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, step: int,
-                quaternion_slices=(), recorded_obs_dim: int | None = None) -> None:
+                quaternion_slices=(), recorded_obs_dim: int | None = None, image_size: int | None = None) -> None:
     """Write a policy file (safetensors): the weights as tensors, everything else as JSON.
 
     ``quaternion_slices`` (ranges in the vector of recorded observation values, whose length is
     ``recorded_obs_dim``) are the quaternions the policy sees as 6-D rotations
-    (:mod:`policy.rotations`); written only where there are any.
+    (:mod:`policy.rotations`); written only where there are any. ``image_size`` (pixels) is the
+    side of the images an image policy was trained on, which its rollouts render.
     """
     from policy import tensor_file
 
@@ -291,6 +321,8 @@ def save_policy(path, policy: DiffusionPolicy, obs_keys, env_args: dict | None, 
     if quaternion_slices:
         meta["quaternion_slices"] = [[int(lo), int(hi)] for lo, hi in quaternion_slices]
         meta["recorded_obs_dim"] = int(recorded_obs_dim)
+    if policy.image_encoders:
+        meta["image_size"] = int(image_size)
     tensor_file.write(path, policy.state_dict(), meta, POLICY_FORMAT)
 
 
@@ -317,6 +349,8 @@ def _read_policy_file(path) -> tuple[dict, dict, PolicyConfig]:
             raise TypeError("quaternion_slices is not a list of [start, stop] integer pairs")
         if slices:
             int(meta["recorded_obs_dim"])
+        if cfg.image_keys:
+            int(meta["image_size"])
     except (KeyError, TypeError, ValueError) as err:
         raise _invalid(path, err) from None
     return state_dict, {"format": POLICY_FORMAT, **meta}, cfg

@@ -346,7 +346,9 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     layout = (sim.object_layout_for(env_args) if cfg.rotations == "rotation_6d" and "object" in obs_keys
               else ())
     dataset = SequenceDataset(data, obs_keys, cfg.horizon, cfg.n_obs_steps, cfg.n_action_steps,
-                              rotations=cfg.rotations, object_layout=layout)
+                              rotations=cfg.rotations, object_layout=layout, image_keys=cfg.image_keys)
+    if dataset.image_size is not None and dataset.image_size < cfg.crop_size:
+        raise ValueError(f"{data}: its images are {dataset.image_size} pixels wide, under crop_size {cfg.crop_size}")
     state = _fresh_state(cfg, dataset, device)
     if checkpoint is not None:
         _restore(state, checkpoint, cfg)
@@ -377,7 +379,8 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
     loop_s = time.perf_counter() - t_start
     write_checkpoint(ckpt_path, _checkpoint_of(state, cfg, data_sha256, elapsed()))
     save_policy(out_dir / POLICY, state.ema.model, obs_keys, env_args, state.step,
-                quaternion_slices=dataset.quaternion_slices, recorded_obs_dim=dataset.recorded_obs_dim)
+                quaternion_slices=dataset.quaternion_slices, recorded_obs_dim=dataset.recorded_obs_dim,
+                image_size=dataset.image_size)
     integrity.record(out_dir / POLICY)
 
     steps_this_run = state.step - first_step
@@ -402,6 +405,7 @@ def train(cfg: PolicyConfig, data: str | Path, out_dir: str | Path, *, resume: b
         "cpu": cpu_model(),
         "torch_threads": torch.get_num_threads(),
         "parameters": count_parameters(state.policy.unet),
+        "image_encoder_parameters": count_parameters(state.policy.image_encoders),
         "dataset": dataset.summary(),
         "config": cfg.to_dict(),
     }

@@ -181,9 +181,29 @@ def expansion_options():
     return settings_options(config["datasets"]["expansion"], ExpansionParams)
 
 
+def task_policy_config(task):
+    """The PolicyConfig of a task's trainings (policy.params, then the task's params)."""
+    from policy.config import PolicyConfig
+
+    task_params = lookup(dpath=f"policy/tasks/{task}/params", within=config, default={})
+    return PolicyConfig.from_dict({**config["policy"]["params"], **task_params})
+
+
+def task_cameras(task):
+    """The cameras whose images a task's datasets carry: its policies' (none for low-dim ones)."""
+    policy = task_policy_config(task)
+    return list(policy.cameras) if policy.observations == "image" else []
+
+
+def task_demos(task):
+    """The demo file a task's datasets are built from: with camera images where its policies see them."""
+    making = rules.demo_images if task_cameras(task) else rules.demos
+    return making.output.demos.format(task=task)
+
+
 def dataset_inputs(wildcards):
     """A dataset's inputs: the demos, plus the TSD masks unless it keeps whole trajectories."""
-    inputs = {"demos": rules.demos.output.demos.format(task=wildcards.task)}
+    inputs = {"demos": task_demos(wildcards.task)}
     if wildcards.name not in FULL_DATASETS:
         inputs["saliency"] = rules.tsd_detect.output.saliency.format(
             task=wildcards.task

@@ -1,6 +1,33 @@
 # Stage 3: the paper's datasets per task (A/B x 1/2/3, ablations, expansion) and the frame-count table.
 
 DATASET_CODE = code_digest("tsdpipe.datasets")
+IMAGES_CODE = code_digest("tsdpipe.datasets.images")
+
+
+rule demo_images:
+    """The demos with every camera's image at each recorded state, for tasks whose policies see images."""
+    input:
+        demos=rules.demos.output.demos,
+    output:
+        demos=result("{task}", "demos_images.hdf5"),
+        digest=result("{task}", "demos_images.hdf5.sha256"),
+        report=result("{task}", "demos_images.json"),
+    log:
+        log_path("{task}", "demo_images.log"),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    resources:
+        mem_mb=8000,
+        runtime=60,
+    params:
+        cameras=lambda wildcards: " ".join(task_cameras(wildcards.task)),
+        size=lookup(dpath="images/size", within=config),
+        code=IMAGES_CODE,
+    shell:
+        "python -m tsdpipe.datasets.images --demos {input.demos} --out {output.demos}"
+        " --cameras {params.cameras} --size {params.size} --report {output.report} --no-progress 2> {log}"
 
 
 rule dataset:

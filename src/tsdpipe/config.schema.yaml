@@ -193,6 +193,21 @@ properties:
             type: [integer, "null"]
             minimum: 1
             default: null
+  images:
+    description: >-
+      Camera images rendered into the demos of a task whose policies see images (policy params
+      observations: image), from each recorded state; the cameras are the policy's (policy params
+      cameras).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      size:
+        description: Side of the square images (pixels); at least the policy's crop_size.
+        type: integer
+        minimum: 16
+        maximum: 512
+        default: 84
   recordings:
     description: >
       Recorded LeRobot v3.0 datasets (your own robot's demonstrations), each under a name of your

@@ -109,7 +109,7 @@ def clone(tmp_path, monkeypatch):
 def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_import_it(clone):
     src = clone / "src"
     before = _cached_rules(clone)
-    assert set(before) == {"demos", "replay_check", "tsd_detect", "tsd_figures", "tsd_convergence", "dataset",
+    assert set(before) == {"demos", "demo_images", "replay_check", "tsd_detect", "tsd_figures", "tsd_convergence", "dataset",
                            "expansion_datasets", "train_policy", "evaluate_policy", "recording_saliency",
                            "recording_figures", "recording_convergence", "recording_dataset"}
     needs = {rule: _imported_files(info["module"], src) for rule, info in before.items()}
@@ -136,7 +136,8 @@ def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_
     assert _cached_rules(clone) == before  # reverted: the same keys again (cache hits)
 
     # narrow keys: the demos do not import the policy, the datasets do not import the detector
-    assert not any(p.is_relative_to(src / "policy") for p in needs["demos"] | needs["dataset"])
+    assert not any(p.is_relative_to(src / "policy") for p in needs["demos"] | needs["dataset"] | needs["demo_images"])
+    assert src / "tsdcore" / "cameras.py" in needs["demo_images"]
     assert not any(p.is_relative_to(src / "tsd") for p in needs["dataset"] | needs["expansion_datasets"])
     assert src / "tsdcore" / "saliency_file.py" in needs["dataset"]
     # a training's key leaves out the evaluation code, an evaluation's the training loop

@@ -75,6 +75,10 @@ RECIPES: dict[str, tuple[dict, int]] = {
                                         "robot0_joint_pos"]}, 10000),
     # Twice the width of w32_sample for as many steps: about 2.2x its training CPU.
     "w64_sample": ({"prediction_type": "sample"}, 10000),
+    # w32_sample seeing both cameras (small CNN encoders) and the hand, not the object's pose; its
+    # demo file must hold the images (--demos a file from python -m tsdpipe.datasets.images)
+    "image_w32_sample": ({"down_dims": [32, 64, 128], "prediction_type": "sample", "observations": "image",
+                          "obs_keys": ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]}, 3000),
 }
 # The success each task's B3 was wanted to reach (pooled over the final runs), drawn for reference.
 FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}

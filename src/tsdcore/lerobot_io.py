@@ -405,20 +405,68 @@ def _link_or_copy(source: Path, dest: Path) -> None:
         shutil.copyfile(source, dest)
 
 
+def encode_video(path: str | Path, frames: np.ndarray, fps: float) -> dict:
+    """Encode (N, H, W, 3) uint8 RGB frames as an H.264 MP4 (4:4:4 chroma, lossless quantiser: a
+    decoded frame differs from its source only by the RGB/YUV conversion's rounding); return its
+    LeRobot feature spec."""
+    import fractions
+
+    import av
+
+    frames = np.asarray(frames)
+    height, width = frames.shape[1:3]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=fractions.Fraction(fps).limit_denominator(1000))
+        stream.width, stream.height, stream.pix_fmt = width, height, "yuv444p"
+        stream.options = {"crf": "0"}
+        stream.thread_count = 1  # one encoder thread: the same bytes for the same frames
+        for image in frames:
+            for packet in stream.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return {"dtype": "video", "shape": [int(height), int(width), 3], "names": ["height", "width", "channels"],
+            "info": {"video.fps": float(fps), "video.codec": "h264", "video.pix_fmt": "yuv444p"}}
+
+
 def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
     """A LeRobot v3.0 dataset of a Robomimic file: every low-dim observation as
     ``observation.<key>`` and the actions as ``action``, values and dtypes unchanged, one
-    episode per demo in demo order; the fps is the file's control frequency (20 if unset)."""
+    episode per demo in demo order; camera images (``obs/<camera>_image``) as the camera streams
+    ``observation.images.<camera>``, every episode's frames in one MP4 per camera
+    (:func:`encode_video`); the fps is the file's control frequency (20 if unset)."""
+    import shutil
+    import tempfile
+
     from tsdcore import robomimic_io
 
     env_args = robomimic_io.read_env_args(demo_file)
     fps = float(env_args.get("env_kwargs", {}).get("control_freq", 20.0))
-    episodes = []
+    episodes, images = [], {}
     for _, demo in robomimic_io.iter_demos(demo_file):
-        episode = {f"observation.{key}": np.asarray(value) for key, value in sorted(demo.obs.items())}
+        episode = {}
+        for key, value in sorted(demo.obs.items()):
+            value = np.asarray(value)
+            if robomimic_io.is_image(value):
+                images.setdefault(f"observation.images.{key[: -len('_image')]}", []).append(value)
+            else:
+                episode[f"observation.{key}"] = value
         episode["action"] = np.asarray(demo.actions)
         episodes.append(episode)
-    write_lerobot(root, episodes, fps, tasks=[str(env_args.get("env_name", ""))])
+    starts = np.cumsum([0, *(len(ep["action"]) for ep in episodes)]) / fps
+    refs = [VideoRef(0, 0, float(a), float(b)) for a, b in zip(starts[:-1], starts[1:])]
+    Path(root).parent.mkdir(parents=True, exist_ok=True)
+    source = Path(tempfile.mkdtemp(prefix=".videos.", dir=Path(root).parent))
+    try:
+        videos = {key: (encode_video(source / VIDEO_PATH.format(video_key=key, chunk_index=0, file_index=0),
+                                     np.concatenate(parts), fps), refs)
+                  for key, parts in images.items()}
+        write_lerobot(root, episodes, fps, tasks=[str(env_args.get("env_name", ""))], videos=videos or None,
+                      video_source=source)
+    finally:
+        shutil.rmtree(source, ignore_errors=True)
 
 
 def fetch_from_hub(repo_id: str, dest: str | Path, *, revision: str = "main", endpoint: str | None = None,

@@ -105,3 +105,33 @@ def test_a_file_that_has_the_images_already_is_refused(with_images, tmp_path):
 def test_bad_camera_settings_are_refused(settings, message):
     with pytest.raises(ValueError, match=message):
         cameras.CameraSettings(**settings)
+
+
+def test_the_lerobot_export_writes_the_images_as_camera_streams(with_images, tmp_path):
+    import av
+
+    from tsdcore import lerobot_io
+
+    lerobot_io.from_robomimic(with_images[0], tmp_path / "lerobot")
+    info = lerobot_io.read_info(tmp_path / "lerobot")
+    streams = lerobot_io.video_features(info)
+    assert streams == ["observation.images.agentview", "observation.images.robot0_eye_in_hand"]
+    assert info["features"][streams[0]]["shape"] == [32, 32, 3]
+    assert not any(key.endswith("_image") for key in info["features"])  # no image as numbers
+    rows = lerobot_io.read_episodes_table(tmp_path / "lerobot")
+    source = list(robomimic_io.iter_demos(with_images[0]))
+    for stream in streams:
+        camera = stream.rsplit(".", 1)[1]
+        video = tmp_path / "lerobot" / lerobot_io.VIDEO_PATH.format(video_key=stream, chunk_index=0, file_index=0)
+        with av.open(str(video)) as container:
+            decoded = np.stack([f.to_ndarray(format="rgb24") for f in container.decode(video=0)])
+        for (_, demo), ref in zip(source, lerobot_io.video_refs(tmp_path / "lerobot", rows, stream)):
+            first, last = round(ref.from_timestamp * 20), round(ref.to_timestamp * 20)
+            original = demo.obs[cameras.image_key(camera)].astype(int)
+            assert last - first == len(original)
+            # lossless H.264 in 4:4:4: only the RGB/YUV rounding remains
+            assert np.abs(decoded[first:last].astype(int) - original).max() <= 3
+    lerobot_io.from_robomimic(with_images[0], tmp_path / "again")
+    for stream in streams:
+        path = lerobot_io.VIDEO_PATH.format(video_key=stream, chunk_index=0, file_index=0)
+        assert (tmp_path / "again" / path).read_bytes() == (tmp_path / "lerobot" / path).read_bytes()

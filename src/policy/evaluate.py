@@ -70,9 +70,10 @@ class _ObservationReader:
                                               int(meta["image_size"]))
             self.renderer = cameras.CameraRenderer(settings, max_scenes=environments)
 
-    def __call__(self, raw: dict, env) -> tuple[np.ndarray, dict | None]:
-        images = self.renderer.render(env) if self.renderer is not None else None
-        return self.vector(raw), images
+    def __call__(self, raw: dict, env, images: bool = True) -> tuple[np.ndarray, dict | None]:
+        """The vector and the images (None for a low-dim policy or where ``images`` is False)."""
+        seen = self.renderer.render(env) if self.renderer is not None and images else None
+        return self.vector(raw), seen
 
     def vector(self, raw: dict) -> np.ndarray:
         obs = sim.low_dim_obs(raw)
@@ -153,12 +154,15 @@ def _start_episode(episode: int, job: dict, read_obs: _ObservationReader, n_obs_
 def _run_chunk(slot: _Slot, chunk: np.ndarray, read_obs: _ObservationReader, job: dict) -> int:
     """Execute an action chunk until it ends, the task succeeds or the step cap; env steps taken."""
     taken = 0
-    for action in chunk:
+    # only the chunk's last n_obs_steps frames condition the next inference: the others' images
+    # are never looked at and not rendered
+    seen_from = len(chunk) - slot.history.maxlen
+    for index, action in enumerate(chunk):
         raw, _, _, _ = slot.env.step(action.astype(np.float64))
         slot.steps += 1
         taken += 1
         slot.phases.update(slot.env)
-        slot.history.append(read_obs(raw, slot.env))
+        slot.history.append(read_obs(raw, slot.env, images=index >= seen_from))
         if slot.frames is not None:
             slot.frames.append(_render(slot.env, job.get("video_size", 256)))
         if sim.is_success(slot.env):

@@ -151,3 +151,26 @@ def test_the_gpu_checks_comparison_of_two_devices_runs_and_agrees_with_itself_on
     result = gpu_check.agreement(image_config(batch_size=4), image_demo_file, device="cpu")
     assert result["loss_relative_difference"] == 0.0 and result["gradient_cosine"] > 1 - 1e-9
     assert result["parameters"] > 0
+
+
+def test_a_rollout_renders_only_the_frames_its_policy_looks_at(image_demo_file, tmp_path, monkeypatch):
+    from policy import evaluate as evaluation
+    from policy.train import train
+
+    train(image_config(), image_demo_file, tmp_path / "run", progress=False)
+    policy = tmp_path / "run" / "policy.pt"
+    rendered = []
+    original = evaluation._ObservationReader.__call__
+
+    def counting(self, raw, env, images=True):
+        rendered.append(images)
+        return original(self, raw, env, images)
+
+    monkeypatch.setattr(evaluation._ObservationReader, "__call__", counting)
+    skipping = evaluation.evaluate(policy, image_demo_file, episodes=2, max_steps=24)["per_episode"]
+    # n_action_steps 8, n_obs_steps 2: the first frame, then 2 of each chunk's 8
+    assert sum(rendered) == 2 * (1 + 3 * 2) and len(rendered) == 2 * (1 + 24)
+
+    monkeypatch.setattr(evaluation._ObservationReader, "__call__", lambda self, raw, env, images=True:
+                        original(self, raw, env, True))
+    assert evaluation.evaluate(policy, image_demo_file, episodes=2, max_steps=24)["per_episode"] == skipping

@@ -64,8 +64,8 @@ class CameraSettings:
 class CameraRenderer:
     """Offscreen renderer of one environment's cameras, reused across scenes.
 
-    The GL context is made once; a MuJoCo render context (about a second on a software renderer:
-    it uploads the scene's textures) is made per model (a restored demo's scene, a hard reset, each
+    The GL context is made once; a MuJoCo render context (slow to make on a software renderer: it
+    uploads the scene's textures) is made per model (a restored demo's scene, a hard reset, each
     of several environments) and kept while the model is in use.
 
     Parameters
@@ -105,7 +105,8 @@ class CameraRenderer:
         else:
             while len(self._bound) >= self.max_scenes:
                 self._bound.pop(next(iter(self._bound)))[1].free()
-            self._bound[key] = (model, self._make_context(model), *self._make_scene(model))
+            scene, ids = self._make_scene(model)  # first: an unknown camera leaves no context behind
+            self._bound[key] = (model, self._make_context(model), scene, ids)
         _, self._context, self._scene, self._ids = self._bound[key]
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
 

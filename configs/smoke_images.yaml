@@ -1,5 +1,5 @@
 # The camera path in a few minutes: Lift demos rendered from two cameras, an image policy on B3
-# trained a few steps and rolled out with its cameras rendered (tests/workflow/test_images.py).
+# trained a few steps and rolled out with its cameras rendered (tests/workflow/test_camera_workflow.py).
 tasks: [lift]
 results_dir: results/smoke_images
 figures_dir: figures/smoke_images

@@ -9,8 +9,9 @@ is built once per lockstep slot and reused for the slot's later episodes. An epi
 task's own success check (``sim.is_success``) or after ``TaskSpec.max_steps`` control steps.
 Every episode's record also says how far it got and, when it failed, how
 (:mod:`tsdcore.phases`: its furthest phase, the first step of each phase, the failure class).
-An image policy's cameras (only those) are rendered after the reset and every step by the
-renderer that made its training images (:mod:`tsdcore.cameras`), at the size it was trained on.
+An image policy's cameras (only those) are rendered by the renderer that made its training
+images (:mod:`tsdcore.cameras`), at the size it was trained on, for the frames the policy looks at:
+the reset and the last ``n_obs_steps`` of each action chunk.
 
 Inference is batched: each worker process runs up to ``envs_per_worker`` environments in
 lockstep; at every chunk boundary the policy is called once for all active environments, then

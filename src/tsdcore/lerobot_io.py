@@ -441,6 +441,7 @@ def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
     import tempfile
 
     from tsdcore import robomimic_io
+    from tsdcore.cameras import camera_of_key
 
     env_args = robomimic_io.read_env_args(demo_file)
     fps = float(env_args.get("env_kwargs", {}).get("control_freq", 20.0))
@@ -450,7 +451,7 @@ def from_robomimic(demo_file: str | Path, root: str | Path) -> None:
         for key, value in sorted(demo.obs.items()):
             value = np.asarray(value)
             if robomimic_io.is_image(value):
-                images.setdefault(f"observation.images.{key[: -len('_image')]}", []).append(value)
+                images.setdefault(f"observation.images.{camera_of_key(key)}", []).append(value)
             else:
                 episode[f"observation.{key}"] = value
         episode["action"] = np.asarray(demo.actions)

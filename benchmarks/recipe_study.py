@@ -46,10 +46,11 @@ import sys
 import time
 from pathlib import Path
 
+from tsdcore.sim import TASKS  # every task with a simulator, Lift to Transport
+
 REPO = Path(__file__).resolve().parents[1]
 # The pipeline's demo file of a task (`snakemake -j2 results/<task>/demos.hdf5`), or --demos.
 DEMOS = str(REPO / "results" / "{task}" / "demos.hdf5")
-TASKS = ("lift", "can", "square")
 
 # Fields every run shares: one thread (CPU-seconds are comparable), checkpoints only where a
 # snapshot stops the run (a killed segment restarts from the previous snapshot, so no measured
@@ -73,6 +74,10 @@ RECIPES: dict[str, tuple[dict, int]] = {
     "w32_sample_joints": ({"down_dims": [32, 64, 128], "prediction_type": "sample",
                            "obs_keys": ["object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos",
                                         "robot0_joint_pos"]}, 10000),
+    # Quaternions as 6-D rotations (policy.rotations): where robosuite flips a quaternion's sign per
+    # step (Square's nut-to-hand, Transport's payload), the policy sees a continuous feature.
+    "w32_sample_rot6d": ({"down_dims": [32, 64, 128], "prediction_type": "sample", "rotations": "rotation_6d"},
+                         10000),
     # Twice the width of w32_sample for as many steps: about 2.2x its training CPU.
     "w64_sample": ({"prediction_type": "sample"}, 10000),
     # w32_sample seeing both cameras (small CNN encoders) and the hand, not the object's pose; its
@@ -80,8 +85,11 @@ RECIPES: dict[str, tuple[dict, int]] = {
     "image_w32_sample": ({"down_dims": [32, 64, 128], "prediction_type": "sample", "observations": "image",
                           "obs_keys": ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]}, 3000),
 }
-# The success each task's B3 was wanted to reach (pooled over the final runs), drawn for reference.
-FLOORS = {"lift": 0.95, "can": 0.85, "square": 0.60}
+# The success each task's B3 is to reach on the test seed (pooled over three training seeds), drawn
+# for reference; Tool Hang has none.
+FLOORS = {"lift": 0.95, "can": 0.90, "square": 0.80, "transport": 0.50}
+# The same for a policy that sees the cameras (drawn where a panel has an image recipe).
+IMAGE_FLOORS = {"lift": 0.90}
 RECIPE_COLUMNS = ("down_dims", "horizon", "n_action_steps", "batch_size", "lr", "lr_schedule",
                   "prediction_type", "obs_keys")
 COLUMNS = ("task", "demos", "recipe", *RECIPE_COLUMNS, "train_steps", "step", "train_cpu_s", "eval_seed",
@@ -229,7 +237,7 @@ def plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     # One panel per task and evaluation size (30 and 50 episodes are two rounds of the study).
-    panels = sorted({(r["task"], int(r["episodes"])) for r in rows}, key=lambda p: (TASKS.index(p[0]), p[1]))
+    panels = sorted({(r["task"], int(r["episodes"])) for r in rows}, key=lambda p: (list(TASKS).index(p[0]), p[1]))
     if not panels:
         return
     n_cols = min(3, len(panels))
@@ -272,10 +280,14 @@ def plot(rows: list[dict], path: Path) -> None:
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
-        if task in FLOORS:
-            ax.axhline(100 * FLOORS[task], color="grey", linestyle="--", linewidth=1)
-            ax.annotate(f"target {100 * FLOORS[task]:g}%", (0, 100 * FLOORS[task]), textcoords="offset points",
-                        xytext=(3, 3), fontsize=7, color="grey")
+        kinds = {RECIPES.get(r["recipe"], ({}, 0))[0].get("observations", "low_dim")
+                 for r in rows if r["task"] == task and int(r["episodes"]) == n_episodes}
+        for kind, floors in (("low_dim", FLOORS), ("image", IMAGE_FLOORS)):
+            if kind in kinds and task in floors:
+                ax.axhline(100 * floors[task], color="grey", linestyle="--", linewidth=1)
+                ax.annotate(f"target {100 * floors[task]:g}%" + (" (cameras)" if kind == "image" else ""),
+                            (0, 100 * floors[task]), textcoords="offset points", xytext=(3, 3), fontsize=7,
+                            color="grey")
         ax.set_title(f"Time to success: {task} B3, {n_episodes} episodes per point, eval seed "
                      f"{rows[0]['eval_seed']}", fontsize=9)
         ax.set_xlabel("training CPU-minutes (1 thread); point labels: optimizer steps")

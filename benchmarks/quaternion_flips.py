@@ -1,0 +1,58 @@
+"""How often each quaternion of a demo file's observations flips its sign from one step to the next.
+
+robosuite picks the sign of some quaternion observables per step (``policy.rotations``); where it
+flips, a policy sees a feature jump between +1 and -1 while the object hardly moves, and
+``policy.rotations: rotation_6d`` gives it a continuous feature instead. Printed per quaternion
+(every ``*_quat`` key, and every ``*_quat`` observable inside ``object``): the mean number of
+flips per demo and the share of demos with at least one.
+
+    python benchmarks/quaternion_flips.py --task transport --demos results/five_tasks/transport/demos.hdf5
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import h5py
+import numpy as np
+
+
+def sign_flips(q: np.ndarray) -> int:
+    """Steps at which a (T, 4) quaternion sequence turns to the other hemisphere (q_t . q_t+1 < 0)."""
+    return int((np.sum(q[1:] * q[:-1], axis=1) < 0).sum())
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--demos", required=True, help="a robomimic-format demo file of the task")
+    args = parser.parse_args(argv)
+
+    from policy.rotations import QUATERNION_SIZE
+    from tsdcore import sim
+
+    layout = sim.object_layout_for(sim.env_args_for(args.task))
+    object_quats, offset = {}, 0
+    for name, size in layout:
+        if name.endswith("_quat") and size == QUATERNION_SIZE:
+            object_quats[name] = offset
+        offset += size
+    flips: dict[str, list[int]] = {}
+    with h5py.File(args.demos, "r") as f:
+        for demo in f["data"].values():
+            obs = demo["obs"]
+            for name, start in object_quats.items():
+                flips.setdefault(f"object/{name}", []).append(sign_flips(obs["object"][:, start:start + 4]))
+            for key in obs:
+                if key.endswith("_quat") and obs[key].shape[-1] == QUATERNION_SIZE:
+                    flips.setdefault(key, []).append(sign_flips(obs[key][:]))
+    for name, counts in flips.items():
+        counts = np.asarray(counts)
+        print(f"{name}: {counts.mean():.2f} sign flips per demo, {100 * (counts > 0).mean():.0f}% of "
+              f"{len(counts)} demos with any")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

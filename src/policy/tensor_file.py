@@ -17,10 +17,20 @@ from pathlib import Path
 
 import torch
 
-# First bytes of pickled files: torch.save's zip archive, and a pickle of protocol 2 or later.
 METADATA_KEY = "tsd"
+# First bytes of pickled files: torch.save's zip archive, and a pickle of protocol 2 or later.
 _ZIP_MAGIC = b"PK\x03\x04"
 _PICKLE_MAGIC = b"\x80"
+# A safetensors file starts with its header's length (8 bytes, little-endian), then the header,
+# a JSON object: its first byte may be 0x80 too (a header of 128 + 256 k bytes).
+_SAFETENSORS_HEADER_START = 8
+
+
+def _is_safetensors_start(head: bytes, file_size: int) -> bool:
+    """Whether ``head`` (the first 9 bytes or more) opens a safetensors file of ``file_size`` bytes."""
+    start = _SAFETENSORS_HEADER_START
+    header_size = int.from_bytes(head[:start], "little")
+    return len(head) > start and head[start:start + 1] == b"{" and start + header_size <= file_size
 
 
 def write(path: str | Path, tensors: dict[str, torch.Tensor], meta: dict, file_format: str) -> None:
@@ -70,8 +80,9 @@ def read(path: str | Path, file_format: str, what: str) -> tuple[dict[str, torch
         raise FileNotFoundError(f"{path}: no such {what}")
     expected = f"a {what} ({file_format}: safetensors with JSON metadata)"
     with open(path, "rb") as f:
-        head = f.read(4)
-    if head.startswith(_ZIP_MAGIC) or head.startswith(_PICKLE_MAGIC):
+        head = f.read(_SAFETENSORS_HEADER_START + 1)
+    if not _is_safetensors_start(head, path.stat().st_size) and (head.startswith(_ZIP_MAGIC)
+                                                                  or head.startswith(_PICKLE_MAGIC)):
         raise ValueError(f"{path}: a pickle (torch.save) file, as policies and checkpoints were written before "
                          f"{file_format}; not opened, because unpickling can run code that the file names. "
                          f"Expected {expected}: rebuild it with `python -m policy train`")

@@ -127,6 +127,20 @@ def test_loaders_refuse_every_other_kind_of_file(demo_file, tmp_path):
         load_policy(tmp_path / "short.pt", "cpu")
 
 
+def test_a_file_whose_header_length_starts_like_a_pickle_is_read(tmp_path):
+    """A safetensors file opens with its header's length: 0x80 as its first byte (the opcode a
+    pickle starts with) for a header of 128 + 256 k bytes, as a Transport policy had."""
+    tensors = {"w": torch.arange(6, dtype=torch.float32)}
+    path = tmp_path / "policy.pt"
+    for pad in range(0, 512, 8):
+        tensor_file.write(path, tensors, {"pad": "x" * pad}, POLICY_FORMAT)
+        if path.read_bytes()[0] == 0x80:
+            break
+    assert path.read_bytes()[0] == 0x80
+    read, meta = tensor_file.read(path, POLICY_FORMAT, "policy file")
+    assert torch.equal(read["w"], tensors["w"]) and meta == {"pad": "x" * pad}
+
+
 def test_policy_file_holds_tensors_and_json_only(demo_file, tmp_path):
     """The written files are plain safetensors; the sidecar still guards the policy."""
     from safetensors import safe_open

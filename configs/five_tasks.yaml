@@ -5,7 +5,9 @@
 # tasks are only built). One run, resumable from its cache (docs/operations.md, "A run over days").
 #   make all CONFIG=configs/five_tasks.yaml
 # Left out of training, and why (docs/studies.md):
-#   transport: no recipe trained here yet (its floor: B3 >= 50% at <= 60 CPU-min per policy);
+#   transport: one training seed of the pipeline's recipe reached 17/30 on the development seed at
+#     10000 and 20000 steps (its floor: B3 >= 50% on the test seed, 3 seeds, at <= 60 CPU-min per
+#     policy); its recipe when asked for is in config.yaml; three seeds are not yet measured;
 #   tool_hang: no recipe is expected to learn it on a CPU (no floor).
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
 # each for Transport and Tool Hang here (docs/datasets.md, "Dataset expansion");
@@ -16,7 +18,8 @@ figures_dir: figures/five_tasks
 
 policy:
   tasks:
-    # the development seed's best Square point: 6-D rotations (docs/studies.md, "What the policies saw")
-    square: {params: {train_steps: 5000, rotations: rotation_6d}}
+    # the development seed's best Square point: 6-D rotations, 10000 steps (docs/studies.md, "What the
+    # policies saw"); B3 82.7% on the test seed (3 training seeds x 50 episodes)
+    square: {params: {train_steps: 10000, rotations: rotation_6d}}
     transport: {datasets: []}
     tool_hang: {datasets: []}

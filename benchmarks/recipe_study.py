@@ -273,6 +273,8 @@ def plot(rows: list[dict], path: Path) -> None:
             label = (f"{name} ({p['demos']} demos): {p['down_dims']}, bs {p['batch_size']}, "
                      f"lr {float(p['lr']):g} {p['lr_schedule']} to {int(p['train_steps']) / 1000:g}k, "
                      f"{p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
+            if RECIPES.get(name, ({}, 0))[0].get("rotations") == "rotation_6d":
+                label += ", 6-D rotations"
             colour, dashes = colour_of[name], ("-", "--", ":", "-.")[drawn.get(name, 0) % 4]
             drawn[name] = drawn.get(name, 0) + 1
             ax.errorbar(x, y, yerr=[lo, hi], marker=marker_of[p["demos"]], capsize=3, color=colour,

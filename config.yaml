@@ -21,7 +21,7 @@ policy:
   tasks:
     can: {params: {train_steps: 10000}}
     square: {params: {train_steps: 5000}}  # when asked for: the best Square point of the recipe study
-    transport: {params: {train_steps: 10000}}  # when asked for: docs/studies.md, "Transport: a first policy"
+    transport: {params: {train_steps: 20000}}  # when asked for: docs/studies.md, "Transport: a first policy"
   seeds: [0]
   seeds_by_dataset: {B1: [0, 1, 2], B2: [0, 1, 2], B3: [0, 1, 2]}
   episodes: 50

@@ -6,7 +6,7 @@
 #   make all CONFIG=configs/five_tasks.yaml
 # Left out of training, and why (docs/studies.md):
 #   transport: one training seed of the pipeline's recipe reached 17/30 on the development seed at
-#     10000 and 20000 steps (its floor: B3 >= 50% on the test seed, 3 seeds, at <= 60 CPU-min per
+#     20000 steps (its floor: B3 >= 50% on the test seed, 3 seeds, at <= 60 CPU-min per
 #     policy); its recipe when asked for is in config.yaml; three seeds are not yet measured;
 #   tool_hang: no recipe is expected to learn it on a CPU (no floor).
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours

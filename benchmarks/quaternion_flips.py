@@ -29,24 +29,23 @@ def main(argv=None) -> int:
     parser.add_argument("--demos", required=True, help="a robomimic-format demo file of the task")
     args = parser.parse_args(argv)
 
-    from policy.rotations import QUATERNION_SIZE
+    from policy.rotations import quaternion_slices
     from tsdcore import sim
 
     layout = sim.object_layout_for(sim.env_args_for(args.task))
-    object_quats, offset = {}, 0
+    part_at, offset = {}, 0  # where each observable of ``object`` starts, to name its quaternions
     for name, size in layout:
-        if name.endswith("_quat") and size == QUATERNION_SIZE:
-            object_quats[name] = offset
+        part_at[offset] = name
         offset += size
     flips: dict[str, list[int]] = {}
     with h5py.File(args.demos, "r") as f:
         for demo in f["data"].values():
             obs = demo["obs"]
-            for name, start in object_quats.items():
-                flips.setdefault(f"object/{name}", []).append(sign_flips(obs["object"][:, start:start + 4]))
             for key in obs:
-                if key.endswith("_quat") and obs[key].shape[-1] == QUATERNION_SIZE:
-                    flips.setdefault(key, []).append(sign_flips(obs[key][:]))
+                values = obs[key][:]
+                for lo, hi in quaternion_slices([key], {key: values.shape[-1]}, layout):
+                    name = f"object/{part_at[lo]}" if key == "object" else key
+                    flips.setdefault(name, []).append(sign_flips(values[:, lo:hi]))
     for name, counts in flips.items():
         counts = np.asarray(counts)
         print(f"{name}: {counts.mean():.2f} sign flips per demo, {100 * (counts > 0).mean():.0f}% of "

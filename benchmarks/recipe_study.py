@@ -96,6 +96,11 @@ COLUMNS = ("task", "demos", "recipe", *RECIPE_COLUMNS, "train_steps", "step", "t
            "episodes", "successes", "success_rate", "wilson_low", "wilson_high", "eval_cpu_s", "eval_wall_s")
 
 
+def recipe_overrides(name: str) -> dict:
+    """What recipe ``name`` changes from the study's base ({} for a recipe no longer defined)."""
+    return RECIPES.get(name, ({}, 0))[0]
+
+
 def recipe_config(name: str, train_steps: int | None):
     """The PolicyConfig of recipe ``name`` (KeyError naming the known ones)."""
     from policy.config import PolicyConfig
@@ -273,7 +278,7 @@ def plot(rows: list[dict], path: Path) -> None:
             label = (f"{name} ({p['demos']} demos): {p['down_dims']}, bs {p['batch_size']}, "
                      f"lr {float(p['lr']):g} {p['lr_schedule']} to {int(p['train_steps']) / 1000:g}k, "
                      f"{p['prediction_type']}, h{p['horizon']}/a{p['n_action_steps']}")
-            if RECIPES.get(name, ({}, 0))[0].get("rotations") == "rotation_6d":
+            if recipe_overrides(name).get("rotations") == "rotation_6d":
                 label += ", 6-D rotations"
             colour, dashes = colour_of[name], ("-", "--", ":", "-.")[drawn.get(name, 0) % 4]
             drawn[name] = drawn.get(name, 0) + 1
@@ -282,7 +287,7 @@ def plot(rows: list[dict], path: Path) -> None:
             for xi, yi, r in zip(x, y, pts):
                 ax.annotate(f"{int(r['step']) / 1000:g}k", (xi, yi),
                             textcoords="offset points", xytext=(4, -10), fontsize=7, color=colour)
-        kinds = {RECIPES.get(r["recipe"], ({}, 0))[0].get("observations", "low_dim")
+        kinds = {recipe_overrides(r["recipe"]).get("observations", "low_dim")
                  for r in rows if r["task"] == task and int(r["episodes"]) == n_episodes}
         for kind, floors in (("low_dim", FLOORS), ("image", IMAGE_FLOORS)):
             if kind in kinds and task in floors:

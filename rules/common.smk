@@ -189,6 +189,22 @@ def task_policy_config(task):
     return PolicyConfig.from_dict({**config["policy"]["params"], **task_params})
 
 
+def task_episodes(task):
+    """Evaluation episodes per (dataset, seed) of a task: its own setting, else policy.episodes."""
+    return lookup(
+        dpath=f"policy/tasks/{task}/episodes",
+        within=config,
+        default=config["policy"]["episodes"],
+    )
+
+
+def evaluation_memory_mb(task):
+    """Memory (MB) of one evaluation of a task's policy: its workers and their lockstep environments."""
+    from tsdpipe.workflow.resources import evaluation_memory_mb as memory_mb
+
+    return memory_mb(task, task_episodes(task), config["policy"]["eval_workers"])
+
+
 def task_cameras(task):
     """The cameras whose images a task's datasets carry: its policies' (none for low-dim ones)."""
     policy = task_policy_config(task)

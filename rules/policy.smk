@@ -53,17 +53,13 @@ rule evaluate_policy:
         "../envs/pipeline.yaml"
     threads: lookup(dpath="policy/eval_workers", within=config)
     resources:
-        mem_mb=2000 * lookup(dpath="policy/eval_workers", within=config),
+        mem_mb=lambda wildcards: evaluation_memory_mb(wildcards.task),
         runtime=60,
     params:
         key="{task}/{name}/{seed}",
         eval_seed=lookup(dpath="policy/eval_seed", within=config),
         name="{name}",
-        episodes=lookup(
-            dpath="policy/tasks/{task}/episodes",
-            within=config,
-            default=config["policy"]["episodes"],
-        ),
+        episodes=lambda wildcards: task_episodes(wildcards.task),
         workers=lookup(dpath="policy/eval_workers", within=config),
         max_steps=lookup(dpath="policy/eval_max_steps", within=config),
         code=EVALUATE_CODE,

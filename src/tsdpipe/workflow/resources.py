@@ -1,0 +1,26 @@
+"""Resources a job declares to its scheduler (Snakemake's ``mem_mb``), from measured costs.
+
+A local run does not enforce them; a cluster does (SLURM kills a job over its memory), and a
+local run given ``--resources mem_mb=N`` schedules by them.
+"""
+
+from __future__ import annotations
+
+from policy.evaluate import MAX_DEFAULT_LOCKSTEP_ENVS
+
+# Resident memory one more environment adds to an evaluation worker (MB), per task: measured by
+# ``benchmarks/env_memory.py`` (docs/operations.md, "Memory"), rounded up.
+ENV_MEMORY_MB = {"lift": 130, "can": 130, "square": 130, "tool_hang": 130, "transport": 240}
+# A worker before its environments: interpreter, torch, robosuite, the policy (MB).
+WORKER_BASE_MB = 1000
+
+
+def evaluation_memory_mb(task: str, episodes: int, workers: int) -> int:
+    """Memory of one evaluation (MB): ``workers`` workers, each with its base and the environments
+    of the episodes it runs in lockstep (``policy.evaluate.evaluate`` splits ``episodes`` evenly
+    over the workers, at most MAX_DEFAULT_LOCKSTEP_ENVS at once each)."""
+    if task not in ENV_MEMORY_MB:
+        raise ValueError(f"no environment memory measured for task {task!r}; known: {sorted(ENV_MEMORY_MB)}")
+    workers = min(workers, episodes)
+    envs = min(-(-episodes // workers), MAX_DEFAULT_LOCKSTEP_ENVS)
+    return workers * (WORKER_BASE_MB + envs * ENV_MEMORY_MB[task])

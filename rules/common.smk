@@ -200,7 +200,7 @@ def task_episodes(task):
 
 def evaluation_memory_mb(task):
     """Memory (MB) of one evaluation of a task's policy: its workers and their lockstep environments."""
-    from tsdpipe.workflow.resources import evaluation_memory_mb as memory_mb
+    from policy.resources import evaluation_memory_mb as memory_mb
 
     return memory_mb(task, task_episodes(task), config["policy"]["eval_workers"])
 

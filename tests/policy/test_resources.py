@@ -1,9 +1,9 @@
-"""Memory an evaluation declares to its scheduler (tsdpipe.workflow.resources)."""
+"""Memory an evaluation declares to its scheduler (policy.resources)."""
 
 import pytest
 
 from tsdcore import sim
-from tsdpipe.workflow.resources import ENV_MEMORY_MB, WORKER_BASE_MB, evaluation_memory_mb
+from policy.resources import ENV_MEMORY_MB, WORKER_BASE_MB, evaluation_memory_mb
 
 
 def test_every_task_has_a_measured_environment_memory():

@@ -1,4 +1,4 @@
-"""Resources a job declares to its scheduler (Snakemake's ``mem_mb``), from measured costs.
+"""Resources an evaluation declares to its scheduler (Snakemake's ``mem_mb``), from measured costs.
 
 A local run does not enforce them; a cluster does (SLURM kills a job over its memory), and a
 local run given ``--resources mem_mb=N`` schedules by them.
@@ -18,7 +18,8 @@ WORKER_BASE_MB = 1000
 def evaluation_memory_mb(task: str, episodes: int, workers: int) -> int:
     """Memory of one evaluation (MB): ``workers`` workers, each with its base and the environments
     of the episodes it runs in lockstep (``policy.evaluate.evaluate`` splits ``episodes`` evenly
-    over the workers, at most MAX_DEFAULT_LOCKSTEP_ENVS at once each)."""
+    over the workers, at most MAX_DEFAULT_LOCKSTEP_ENVS at once each). Not imported by the
+    evaluation itself, so its figures are not part of an evaluation's cache key."""
     if task not in ENV_MEMORY_MB:
         raise ValueError(f"no environment memory measured for task {task!r}; known: {sorted(ENV_MEMORY_MB)}")
     workers = min(workers, episodes)

@@ -19,7 +19,9 @@ Printed, and written to ``--out``:
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
 are reused on a rerun. A dataset inside a pipeline results folder
 (``<results>/<task>/datasets/<NAME>.hdf5``) lends the study that folder's trainings of it wherever
-their recorded configuration equals the variant's. ``--pairs`` compares other pairs than every
+their recorded configuration equals the variant's, and its evaluations of them wherever they ran
+the study's (eval seed, episodes, ``--workers``, DDIM steps: the pipeline runs 2 workers), so a
+published table's episodes are read, not rerun. ``--pairs`` compares other pairs than every
 variant with ``--reference``.
 
     python benchmarks/failure_study.py --task can --data results/can/datasets/B3.hdf5 \\
@@ -107,12 +109,47 @@ def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
     return out / "policy.pt"
 
 
+def pipeline_evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> dict | None:
+    """The pipeline's evaluation record of ``policy`` (``<results>/<task>/eval/<NAME>/seed<seed>.json``
+    beside a pipeline's ``policies/<NAME>/seed<seed>/policy.pt``) if it ran exactly the evaluation
+    this study would: the same eval seed, episodes, workers (they batch the episodes), DDIM steps and
+    episode length. None otherwise."""
+    import json
+
+    from policy.model import policy_metadata
+    from tsdcore import sim
+
+    if policy.parents[2].name != "policies":
+        return None
+    record_path = policy.parents[3] / "eval" / policy.parents[1].name / f"{policy.parent.name}.json"
+    if not record_path.is_file():
+        return None
+    record = json.loads(record_path.read_text())
+    wanted = {
+        "eval_seed": args.eval_seed,
+        "episodes": args.episodes,
+        "workers": min(args.workers, args.episodes),
+        "num_inference_steps": variant.evaluation.get("num_inference_steps")
+        or policy_metadata(policy)["config"]["num_inference_steps"],
+        "max_steps": sim.TASKS[task].max_steps,
+        "train_seed": seed,
+    }
+    if any(record.get(key) != value for key, value in wanted.items()):
+        return None
+    return {**record, "tags": {**record.get("tags", {}), "dataset": variant.name}, "lent_from": str(record_path)}
+
+
 def evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> Path:
     from policy.evaluate import evaluate
+    from tsdcore.cli_util import write_json
 
     out = (Path(args.work) / task / "eval" / f"seed{args.eval_seed}_n{args.episodes}" / variant.name
            / f"seed{seed}.json")
-    if not out.is_file():
+    lent = None if out.is_file() else pipeline_evaluation(task, variant, seed, policy, args)
+    if lent is not None:
+        print(f"evaluate {variant.name} seed {seed}: the pipeline's {lent['lent_from']}", flush=True)
+        write_json(out, lent)
+    elif not out.is_file():
         print(f"evaluate {variant.name} seed {seed} -> {out}", flush=True)
         t0 = time.perf_counter()
         evaluate(policy, variant.data, args.episodes, args.eval_seed, out=out, workers=args.workers,

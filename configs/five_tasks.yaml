@@ -1,13 +1,15 @@
 # All five simulated tasks of the paper (Lift, Can, Square, Tool Hang, Transport): demonstrations,
 # TSD, every dataset, the frame table and the TSD figures for each, and policies for the tasks with a
-# competent CPU recipe: Lift, Can and Square get A1-A3 (one training seed) and B1-B3 (three), as the
-# default run does (config.yaml is read first; this file sets the tasks, Square's recipe and which
-# tasks are only built). One run, resumable from its cache (docs/operations.md, "A run over days").
+# CPU recipe: Lift, Can and Square get A1-A3 (one training seed) and B1-B3 (three), as the default
+# run does, Transport B1-B3 (three; config.yaml is read first; this file sets the tasks, Square's
+# recipe and which tasks are only built). One run, resumable from its cache (docs/operations.md,
+# "A run over days").
 #   make all CONFIG=configs/five_tasks.yaml
+# Transport: config.yaml's recipe (20000 steps); this run's B3 is 42.7% on the test seed (3 seeds x
+#   50 episodes, 37 CPU-min per policy), below its 50% floor (docs/studies.md, "Transport: a first
+#   policy"), and trained all the same: its B2/B1 comparisons are the paper's strongest simulated
+#   case. A1-A3 are left out: about 100 CPU-minutes more for comparisons the B sets already make.
 # Left out of training, and why (docs/studies.md):
-#   transport: one training seed of the pipeline's recipe reached 17/30 on the development seed at
-#     20000 steps (its floor: B3 >= 50% on the test seed, 3 seeds, at <= 60 CPU-min per
-#     policy); its recipe when asked for is in config.yaml; three seeds are not yet measured;
 #   tool_hang: no recipe is expected to learn it on a CPU (no floor).
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
 # each for Transport and Tool Hang here (docs/datasets.md, "Dataset expansion");
@@ -21,5 +23,5 @@ policy:
     # the development seed's best Square point: 6-D rotations, 10000 steps (docs/studies.md, "What the
     # policies saw"); B3 82.7% on the test seed (3 training seeds x 50 episodes)
     square: {params: {train_steps: 10000, rotations: rotation_6d}}
-    transport: {datasets: []}
+    transport: {datasets: [B1, B2, B3]}
     tool_hang: {datasets: []}

@@ -9,7 +9,7 @@ from __future__ import annotations
 from policy.evaluate import MAX_DEFAULT_LOCKSTEP_ENVS
 
 # Resident memory one more environment adds to an evaluation worker (MB), per task: measured by
-# ``benchmarks/env_memory.py`` (docs/operations.md, "Memory"), rounded up.
+# ``benchmarks/env_memory.py`` (docs/operations.md, "Running on a cluster"), rounded up.
 ENV_MEMORY_MB = {"lift": 130, "can": 130, "square": 130, "tool_hang": 130, "transport": 240}
 # A worker before its environments: interpreter, torch, robosuite, the policy (MB).
 WORKER_BASE_MB = 1000

@@ -9,6 +9,9 @@
 #   50 episodes, 37 CPU-min per policy), below its 50% floor (docs/studies.md, "Transport: a first
 #   policy"), and trained all the same: its B2/B1 comparisons are the paper's strongest simulated
 #   case. A1-A3 are left out: about 100 CPU-minutes more for comparisons the B sets already make.
+# Can and Square also train the ablations B2_no_agile and B2_no_precise (three seeds each): the
+#   paper's mechanism read by phase (B2_no_precise - B2, B2_no_agile - B2) on the two competent tasks
+#   where the datasets separate; Lift saturates and Transport's B3 is below its floor.
 # Left out of training, and why (docs/studies.md):
 #   tool_hang: no recipe is expected to learn it on a CPU (no floor).
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
@@ -22,6 +25,10 @@ policy:
   tasks:
     # the development seed's best Square point: 6-D rotations, 10000 steps (docs/studies.md, "What the
     # policies saw"); B3 82.7% on the test seed (3 training seeds x 50 episodes)
-    square: {params: {train_steps: 10000, rotations: rotation_6d}}
+    can: {datasets: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]}
+    square:
+      params: {train_steps: 10000, rotations: rotation_6d}
+      datasets: [A1, A2, A3, B1, B2, B3, B2_no_agile, B2_no_precise]
     transport: {datasets: [B1, B2, B3]}
     tool_hang: {datasets: []}
+  seeds_by_dataset: {B1: [0, 1, 2], B2: [0, 1, 2], B3: [0, 1, 2], B2_no_agile: [0, 1, 2], B2_no_precise: [0, 1, 2]}

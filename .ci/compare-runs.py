@@ -10,8 +10,9 @@ must be the same byte for byte, except where a file records how long something t
   every other field (episode outcomes, frame counts, curves, ...) must be equal;
 - manifest.json: its config and code fields, its list of artifacts, and the size and sha256 of
   every artifact compared byte for byte here (those of the JSON files above record timings);
-- not compared (SKIP): the rules' stderr logs, and checkpoint.pt (the resume state, which holds
-  the training's wall time; the trained weights are policy.pt, compared byte for byte).
+- not compared (SKIP): the rules' stderr logs, checkpoint.pt (the resume state, which holds
+  the training's wall time; the trained weights are policy.pt, compared byte for byte), and
+  tables/cost.csv (the jobs' core-hours, nothing but timings).
 
 Exits 1 on any difference, a file missing from one run, or a run lacking the main outputs.
 """
@@ -26,7 +27,8 @@ from pathlib import Path
 
 from tsdpipe.reports.tables import TIMING_KEYS, without_timings  # one list of timing fields
 
-SKIP = {"logs/": "stderr logs of the rules", "checkpoint.pt": "resume state, holds the wall time"}
+SKIP = {"logs/": "stderr logs of the rules", "checkpoint.pt": "resume state, holds the wall time",
+        "tables/cost.csv": "core-hours of the jobs: timings only"}
 
 
 def sha256(path: Path) -> str:
@@ -52,6 +54,8 @@ def skip_reason(rel: str, results: str) -> str | None:
         return SKIP["logs/"]
     if rel.endswith("/checkpoint.pt"):
         return SKIP["checkpoint.pt"]
+    if inner == "tables/cost.csv":
+        return SKIP["tables/cost.csv"]
     return None
 
 

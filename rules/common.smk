@@ -332,13 +332,29 @@ def policy_datasets(task):
     return [name for name in DATASET_NAMES if wanted is None or name in wanted]
 
 
-def eval_targets():
-    """Every evaluation JSON: per task, dataset with policies and that dataset's training seeds."""
+def policy_jobs():
+    """(task, dataset, seed) of every policy: per task, dataset with policies and its training seeds."""
     return [
-        rules.evaluate_policy.output.outcomes.format(task=task, name=name, seed=seed)
+        (task, name, seed)
         for task in TASKS
         for name in policy_datasets(task)
         for seed in policy_seeds(name)
+    ]
+
+
+def eval_targets():
+    """Every evaluation JSON (one per policy)."""
+    return [
+        rules.evaluate_policy.output.outcomes.format(task=task, name=name, seed=seed)
+        for task, name, seed in policy_jobs()
+    ]
+
+
+def train_summaries():
+    """The training record (train.json) of every policy."""
+    return [
+        rules.train_policy.output.summary.format(task=task, name=name, seed=seed)
+        for task, name, seed in policy_jobs()
     ]
 
 
@@ -357,6 +373,7 @@ def policy_targets():
         rules.comparisons.output.csv,
         rules.failures.output.csv,
         rules.failures.output.comparisons,
+        rules.cost_table.output.csv,
     ]
 
 

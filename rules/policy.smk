@@ -88,6 +88,26 @@ rule success_table:
         "python -m tsdpipe.reports success {input.outcomes} --csv {output.csv} 2> {log}"
 
 
+rule cost_table:
+    """results/tables/cost.csv: core-hours of training and evaluation per task and dataset."""
+    input:
+        trainings=train_summaries(),
+        evaluations=eval_targets(),
+    output:
+        csv=report(
+            result("tables", "cost.csv"),
+            caption="../report/cost.rst",
+            category="Tables",
+        ),
+    log:
+        log_path("cost_table.log"),
+    conda:
+        "../envs/pipeline.yaml"
+    shell:
+        "python -m tsdpipe.reports cost --trainings {input.trainings}"
+        " --evaluations {input.evaluations} --csv {output.csv} 2> {log}"
+
+
 rule comparisons:
     """results/tables/comparisons.csv: paired differences of pooled success between datasets."""
     input:

@@ -147,6 +147,9 @@ def check_smoke_outputs(work: Path, names: tuple[str, ...]) -> None:
     where_failed = pd.read_csv(res / "tables" / "failure_comparisons.csv")
     assert where_failed[["precise_share", "agile_share"]].notna().all().all()
     assert where_failed[["precise_share", "agile_share"]].stack().between(0, 1).all()
+    cost = pd.read_csv(res / "tables" / "cost.csv")  # every policy's training and evaluation, once
+    assert cost.set_index(["task", "dataset"])["policies"].to_dict() == success.groupby(["task", "dataset"]).size().to_dict()
+    assert (cost["training_core_h"] > 0).all() and (cost["evaluation_core_h"] > 0).all()
     for figure in sorted((work / "figures" / "smoke").rglob("*")):
         if figure.suffix == ".png":
             with Image.open(figure) as image:

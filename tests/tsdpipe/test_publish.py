@@ -93,6 +93,22 @@ def test_the_blocks_are_filled_from_the_tables_with_the_verdict_and_figures(run)
     assert (readme.read_text(), results_page.read_text()) == before
 
 
+def test_the_details_give_the_core_hours_per_task_where_the_run_has_a_cost_table(run):
+    results_page = run / "docs" / "results.md"
+    results_page.parent.mkdir()
+    results_page.write_text(DETAILS)
+    assert _publish(run, results_page) == 0
+    assert "#### Cost" not in results_page.read_text()  # a run recorded before the cost table
+
+    (run / "results" / "tables" / "cost.csv").write_text(
+        "task,dataset,policies,train_steps,training_core_h,evaluation_core_h,core_h,cpus\n"
+        "can,B2,3,10000,0.9,0.3,1.2,AMD EPYC\ncan,B3,3,10000,1.0,0.1,1.1,AMD EPYC\n")
+    assert _publish(run, results_page) == 0
+    details = results_page.read_text()
+    assert "#### Cost" in details and "| can | 6 | 1.9 | 0.4 | 2.3 |" in details
+    assert details.index("#### Cost") < details.index("![how episodes failed]")
+
+
 def test_a_document_without_a_block_stops_before_anything_is_written(run, capsys):
     good, plain = run / "good.md", run / "plain.md"
     good.write_text(GLANCE)

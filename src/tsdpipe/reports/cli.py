@@ -7,6 +7,8 @@ success   results/tables/success.csv (task, dataset, seed, eval_seed, episodes, 
           ``seed`` is the training seed
 comparisons  results/tables/comparisons.csv: paired differences between datasets in success
           and in progress through the phases (:mod:`tsdpipe.reports.comparisons`)
+cost      results/tables/cost.csv: core-hours of training and evaluation per task and dataset,
+          from the training and evaluation records (:mod:`tsdpipe.reports.cost`)
 failures  results/tables/failures.csv (each policy's episodes by the phase they failed after
           and how) and failure_comparisons.csv (paired differences of those shares;
           :mod:`tsdpipe.reports.failures`)
@@ -125,6 +127,14 @@ def _cmd_archive(args: argparse.Namespace) -> None:
     print(f"{args.out}: {len(written)} files")
 
 
+def _cmd_cost(args: argparse.Namespace) -> None:
+    from tsdpipe.reports.cost import cost_table
+
+    table = cost_table(args.trainings, args.evaluations)
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.csv, index=False)
+
+
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
     Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
@@ -151,6 +161,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="a task's replay.json and saliency.h5: how precise and agile the demos' way to each "
                         "phase is (repeat per task)")
     p.set_defaults(run=_cmd_failures)
+    p = verbs.add_parser("cost", help="core-hours of training and evaluation from their records")
+    p.add_argument("--trainings", nargs="+", required=True, help="train.json of every policy")
+    p.add_argument("--evaluations", nargs="+", required=True, help="every evaluation JSON")
+    p.add_argument("--csv", required=True)
+    p.set_defaults(run=_cmd_cost)
     p = verbs.add_parser("summary", help="paper-shaped Markdown summary")
     p.add_argument("--frames", required=True)
     p.add_argument("--success", required=True)

@@ -16,8 +16,8 @@ with the block NAME made from the run's tables, and copies the figures the block
     differences in success and in progress, with the frames of B2 and B3 beside the paper's
     (:data:`PAPER_RESULTS`), plus the forest plot.
 ``details``
-    everything ``summary.md`` says (frames, success, every comparison, how episodes failed),
-    with the failure-class figure.
+    everything ``summary.md`` says (frames, success, every comparison, how episodes failed), the
+    core-hours per task (``tables/cost.csv``, where the run has one), and the failure-class figure.
 
 A file without any marker is an error (nothing is written), so a renamed heading cannot
 silently stop the tables from being updated. Each block names the commit and config that made
@@ -37,12 +37,16 @@ import yaml
 
 from tsdpipe.datasets.registry import DATASETS
 from tsdpipe.reports.comparisons import difference_text, pp, read_comparisons
+from tsdpipe.reports.cost import cost_markdown
 from tsdpipe.reports.tables import pooled_success, read_failure_table, summary_markdown
 
 BLOCKS = ("glance", "details")
 # The paper's reported frames and success of B2 and B3, per task (where it reports them).
 PAPER_RESULTS = yaml.safe_load((Path(__file__).with_name("paper_results.yaml")).read_text())
 FIGURES = {"glance": "comparisons.png", "details": "failures.png"}
+COST_NOTE = ("Core-hours held by the policies' jobs when they were computed (training wall time x threads, "
+             "evaluation wall time x workers; demonstrations, TSD and datasets not included; `tables/cost.csv` "
+             "per dataset, with the CPU kinds the trainings ran on):")
 MARKER = re.compile(r"(<!-- generated: (?P<name>\w+) \(python -m tsdpipe\.reports publish\) -->\n)"
                     r"(?P<body>.*?)"
                     r"(<!-- end generated: (?P=name) -->)", re.S)
@@ -157,6 +161,8 @@ def read_run(results: Path) -> dict:
             "comparisons": read_comparisons(tables / "comparisons.csv"),
             "failures": read_failure_table(tables / "failures.csv"),
             "failure_comparisons": pd.read_csv(tables / "failure_comparisons.csv"),
+            # runs recorded before the cost table was made have none
+            "cost": pd.read_csv(tables / "cost.csv") if (tables / "cost.csv").exists() else None,
             "manifest": json.loads(manifest_path.read_text()) if manifest_path.exists() else None}
 
 
@@ -171,7 +177,10 @@ def blocks(run: dict, figure_link: str) -> dict[str, str]:
     glance += ["", f"![paired differences of success and progress]({figure_link}/{FIGURES['glance']})"]
     summary = summary_markdown(run["frames"], success, comparisons, run["failures"], run["failure_comparisons"])
     summary = re.sub(r"^# Summary\n\n", "", summary).replace("\n## ", "\n#### ")
-    details = [note, "", summary.strip(), "", f"![how episodes failed]({figure_link}/{FIGURES['details']})"]
+    details = [note, "", summary.strip(), ""]
+    if run.get("cost") is not None:
+        details += ["#### Cost", "", COST_NOTE, "", cost_markdown(run["cost"])]
+    details += [f"![how episodes failed]({figure_link}/{FIGURES['details']})"]
     return {"glance": "\n".join(glance) + "\n", "details": "\n".join(details) + "\n"}
 
 

@@ -44,6 +44,12 @@ from tsdpipe.reports.tables import (episode_rows, git_version, manifest_entry, p
                                     success_rows, summary_markdown)
 
 
+def _write_csv(table: pd.DataFrame, path) -> None:
+    """A table as CSV at ``path``, its folder made if missing."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(path, index=False)
+
+
 def _cmd_summary(args: argparse.Namespace) -> None:
     comparisons = read_comparisons(args.comparisons) if args.comparisons else None
     failure_comparisons = pd.read_csv(args.failure_comparisons) if args.failure_comparisons else None
@@ -80,8 +86,7 @@ def _cmd_manifest(args: argparse.Namespace) -> None:
 
 def _cmd_comparisons(args: argparse.Namespace) -> None:
     table = comparison_table(episode_rows(args.evals))
-    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
+    _write_csv(table, args.csv)
 
 
 def _phase_skills(items) -> dict:
@@ -110,8 +115,7 @@ def _cmd_failures(args: argparse.Namespace) -> None:
     episodes = episode_rows(args.evals)
     compared = failure_comparisons(episodes, skills=_phase_skills(args.skills))
     for table, path in ((failure_table(episodes), args.csv), (compared, args.comparisons_csv)):
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        table.to_csv(path, index=False)
+        _write_csv(table, path)
 
 
 def _cmd_publish(args: argparse.Namespace) -> None:
@@ -131,14 +135,12 @@ def _cmd_cost(args: argparse.Namespace) -> None:
     from tsdpipe.reports.cost import cost_table
 
     table = cost_table(args.trainings, args.evaluations)
-    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
+    _write_csv(table, args.csv)
 
 
 def _cmd_success(args: argparse.Namespace) -> None:
     table = success_rows(args.evals)
-    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.csv, index=False)
+    _write_csv(table, args.csv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,10 +15,12 @@ from snakemake.utils import min_version, validate
 min_version("9.0")
 
 from tsdcore import interrupts
+from tsd.__main__ import FIGURES as TSD_FIGURES
 from tsdcore.settings import schema_errors
 from tsdpipe.datasets.registry import (
     EXPANSION_DATASETS,
     FULL_DATASETS,
+    MASKED_DATASETS,
     SCHEMA_PATH,
     SLICED_DATASETS,
     BuildParams,
@@ -92,6 +94,8 @@ def require_writable(key, folder, change):
 
 # Between-workflow cache (`cache: True` rules, activated with --cache by profiles/default).
 # Default location inside the repo (git-ignored); set SNAKEMAKE_OUTPUT_CACHE to share one.
+# Its keys hash a rule's params, not its formatted command: a cached rule's params hold no
+# input or output path, so that a run into another results folder restores the same artifacts.
 CACHE_DIR = os.environ.setdefault(
     "SNAKEMAKE_OUTPUT_CACHE", str(REPO / ".cache" / "snakemake")
 )
@@ -135,7 +139,8 @@ def log_path(*parts):
     return str(Path(RESULTS, "logs", *parts))
 
 
-TSD_FIGURES = ("trajectories", "entropy", "centripetal")
+# `python -m tsd plot --prefix P` writes P<name>.png|pdf for each of its figures.
+TSD_FIGURE_PREFIX = "tsd_"
 RESULT_FIGURES = (
     "success_vs_frames",
     "ablations",
@@ -217,16 +222,6 @@ def task_demos(task):
     return making.output.demos.format(task=task)
 
 
-def dataset_inputs(wildcards):
-    """A dataset's inputs: the demos, plus the TSD masks unless it keeps whole trajectories."""
-    inputs = {"demos": task_demos(wildcards.task)}
-    if wildcards.name not in FULL_DATASETS:
-        inputs["saliency"] = rules.tsd_detect.output.saliency.format(
-            task=wildcards.task
-        )
-    return inputs
-
-
 # Recorded LeRobot datasets (rules/recordings.smk), by name, and the datasets each gets: those of
 # datasets.names built from masks alone (expansion re-records with the simulator).
 RECORDINGS = config["recordings"]
@@ -258,16 +253,6 @@ def recording_files(name, videos):
     patterns = ["meta/info.json", "meta/tasks.parquet", "meta/episodes/*/*.parquet"]
     patterns += ["data/*/*.parquet"] + (["videos/*/*/*.mp4"] if videos else [])
     return sorted(str(p) for pattern in patterns for p in root.glob(pattern))
-
-
-def recording_dataset_inputs(wildcards):
-    """A recorded dataset's inputs: the recording, plus its TSD masks unless it keeps every frame."""
-    inputs = {"files": recording_files(wildcards.recording, videos=True)}
-    if wildcards.name not in FULL_DATASETS:
-        inputs["saliency"] = rules.recording_saliency.output.saliency.format(
-            recording=wildcards.recording
-        )
-    return inputs
 
 
 def policy_seeds(name):

@@ -30,10 +30,13 @@ rule demo_images:
         " --cameras {params.cameras} --size {params.size} --report {output.report} --no-progress 2> {log}"
 
 
-rule dataset:
-    """One dataset of a task as a standalone Robomimic file, with its frame-count row."""
+rule full_dataset:
+    """A dataset of whole demos (A3, B3) as a standalone Robomimic file, with its frame-count row.
+
+    Built without the TSD masks, so that a TSD setting leaves it (and its policies) cached.
+    """
     input:
-        unpack(dataset_inputs),
+        demos=lambda wildcards: task_demos(wildcards.task),
     output:
         data=result("{task}", "datasets", "{name}.hdf5"),
         digest=result("{task}", "datasets", "{name}.hdf5.sha256"),
@@ -41,7 +44,7 @@ rule dataset:
     log:
         log_path("{task}", "dataset_{name}.log"),
     wildcard_constraints:
-        name="|".join(SLICED_DATASETS),
+        name="|".join(FULL_DATASETS),
     cache: True
     conda:
         "../envs/pipeline.yaml"
@@ -52,14 +55,45 @@ rule dataset:
     params:
         task="{task}",
         name="{name}",
-        saliency=lambda wildcards, input: (
-            f"--saliency {input.saliency}" if "saliency" in input.keys() else ""
-        ),
         options=dataset_options(),
         code=DATASET_CODE,
     shell:
         "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
-        " --demos {input.demos} {params.saliency} {params.options}"
+        " --demos {input.demos} {params.options}"
+        " --out {output.data} --row {output.row} 2> {log}"
+
+
+rule dataset:
+    """A condensed, random or ablation dataset of a task from its demos and TSD masks.
+
+    Paths enter the command, not the params: the cache key holds no results folder.
+    """
+    input:
+        demos=lambda wildcards: task_demos(wildcards.task),
+        saliency=rules.tsd_detect.output.saliency,
+    output:
+        data=result("{task}", "datasets", "{name}.hdf5"),
+        digest=result("{task}", "datasets", "{name}.hdf5.sha256"),
+        row=result("{task}", "datasets", "{name}.json"),
+    log:
+        log_path("{task}", "dataset_{name}.log"),
+    wildcard_constraints:
+        name="|".join(MASKED_DATASETS),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    params:
+        task="{task}",
+        name="{name}",
+        options=dataset_options(),
+        code=DATASET_CODE,
+    shell:
+        "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
+        " --demos {input.demos} --saliency {input.saliency} {params.options}"
         " --out {output.data} --row {output.row} 2> {log}"
 
 

@@ -29,10 +29,9 @@ rule train_policy:
         key="{task}/{name}/{seed}",  # the cache key hashes params, not wildcards
         seed="{seed}",
         options=lambda wildcards: policy_options(wildcards.task),
-        out_dir=lambda wildcards, output: os.path.dirname(output.policy),
         code=TRAIN_CODE,
     shell:
-        "python -m policy.train_cli --data {input.data} --out {params.out_dir} --auto-resume --no-progress"
+        "python -m policy.train_cli --data {input.data} --out $(dirname {output.policy}) --auto-resume --no-progress"
         " --set seed={params.seed} --set num_threads={threads} {params.options} 2> {log}"
 
 

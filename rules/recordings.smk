@@ -39,7 +39,7 @@ rule recording_figures:
     output:
         figures=report(
             multiext(
-                figure("recorded", "{recording}", "tsd_"),
+                figure("recorded", "{recording}", TSD_FIGURE_PREFIX),
                 *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")],
             ),
             caption="../report/saliency_recorded.rst",
@@ -52,17 +52,15 @@ rule recording_figures:
     conda:
         "../envs/pipeline.yaml"
     params:
+        prefix=TSD_FIGURE_PREFIX,  # a file name part, not a folder
         path=lambda wildcards: recording_setting(wildcards.recording, "path"),
         reader=lambda wildcards: recording_reader(
             wildcards.recording, orientation=False
         ),
-        prefix=lambda wildcards, output: output.figures[0].removesuffix(
-            f"{TSD_FIGURES[0]}.png"
-        ),
         code=TSD_CODE,
     shell:
         "python -m tsd plot {input.saliency} --demos {params.path} {params.reader}"
-        " --prefix {params.prefix} --title {wildcards.recording} 2> {log}"
+        " --prefix $(dirname {output.figures[0]})/{params.prefix} --title {wildcards.recording} 2> {log}"
 
 
 rule recording_convergence:
@@ -88,24 +86,23 @@ rule recording_convergence:
         path=lambda wildcards: recording_setting(wildcards.recording, "path"),
         reader=lambda wildcards: recording_reader(wildcards.recording),
         options=tsd_options(),
-        stem=lambda wildcards, output: output.png.removesuffix(".png"),
         code=TSD_CODE,
     shell:
         "python -m tsd convergence {params.path} {params.reader} --out {output.curves}"
-        " --figure {params.stem} --title {wildcards.recording} {params.options} 2> {log}"
+        " --figure $(dirname {output.png})/$(basename {output.png} .png) --title {wildcards.recording} {params.options} 2> {log}"
 
 
-rule recording_dataset:
-    """One dataset of a recording as a LeRobot v3.0 dataset, with its frame-count row."""
+rule recording_full_dataset:
+    """A dataset of whole episodes of a recording (A3, B3) as a LeRobot v3.0 dataset, with its row."""
     input:
-        unpack(recording_dataset_inputs),
+        files=lambda wildcards: recording_files(wildcards.recording, videos=True),
     output:
         data=directory(result("recorded", "{recording}", "datasets", "{name}")),
         row=result("recorded", "{recording}", "datasets", "{name}.json"),
     log:
         log_path("recorded", "{recording}", "dataset_{name}.log"),
     wildcard_constraints:
-        name="|".join(SLICED_DATASETS),
+        name="|".join(FULL_DATASETS),
     cache: True
     conda:
         "../envs/pipeline.yaml"
@@ -114,14 +111,39 @@ rule recording_dataset:
         path=lambda wildcards: recording_setting(wildcards.recording, "path"),
         recording="{recording}",  # the cache key hashes params, not wildcards
         name="{name}",
-        saliency=lambda wildcards, input: (
-            f"--saliency {input.saliency}" if "saliency" in input.keys() else ""
-        ),
         options=dataset_options(),
         code=RECORDED_CODE,
     shell:
         "python -m tsdpipe.datasets.recorded build --recording {params.path} --task {params.recording}"
-        " --name {params.name} {params.saliency} {params.options} --out {output.data}"
+        " --name {params.name} {params.options} --out {output.data}"
+        " --row {output.row} 2> {log}"
+
+
+rule recording_dataset:
+    """A condensed, random or ablation dataset of a recording as a LeRobot v3.0 dataset, with its row."""
+    input:
+        files=lambda wildcards: recording_files(wildcards.recording, videos=True),
+        saliency=rules.recording_saliency.output.saliency,
+    output:
+        data=directory(result("recorded", "{recording}", "datasets", "{name}")),
+        row=result("recorded", "{recording}", "datasets", "{name}.json"),
+    log:
+        log_path("recorded", "{recording}", "dataset_{name}.log"),
+    wildcard_constraints:
+        name="|".join(MASKED_DATASETS),
+    cache: True
+    conda:
+        "../envs/pipeline.yaml"
+    threads: 1
+    params:
+        path=lambda wildcards: recording_setting(wildcards.recording, "path"),
+        recording="{recording}",  # the cache key hashes params, not wildcards
+        name="{name}",
+        options=dataset_options(),
+        code=RECORDED_CODE,
+    shell:
+        "python -m tsdpipe.datasets.recorded build --recording {params.path} --task {params.recording}"
+        " --name {params.name} --saliency {input.saliency} {params.options} --out {output.data}"
         " --row {output.row} 2> {log}"
 
 

@@ -37,7 +37,7 @@ rule tsd_figures:
     output:
         figures=report(
             multiext(
-                figure("{task}", "tsd_"),
+                figure("{task}", TSD_FIGURE_PREFIX),
                 *[f"{n}.{e}" for n in TSD_FIGURES for e in ("png", "pdf")],
             ),
             caption="../report/saliency.rst",
@@ -51,13 +51,11 @@ rule tsd_figures:
         "../envs/pipeline.yaml"
     threads: 1
     params:
+        prefix=TSD_FIGURE_PREFIX,  # a file name part, not a folder
         task="{task}",
-        prefix=lambda wildcards, output: output.figures[0].removesuffix(
-            f"{TSD_FIGURES[0]}.png"
-        ),
         code=TSD_CODE,
     shell:
-        "python -m tsd plot {input.saliency} --demos {input.demos} --prefix {params.prefix}"
+        "python -m tsd plot {input.saliency} --demos {input.demos} --prefix $(dirname {output.figures[0]})/{params.prefix}"
         " --title {params.task} 2> {log}"
 
 
@@ -86,8 +84,7 @@ rule tsd_convergence:
     params:
         task="{task}",
         options=tsd_options(),
-        stem=lambda wildcards, output: output.png.removesuffix(".png"),
         code=TSD_CODE,
     shell:
-        "python -m tsd convergence {input.demos} --out {output.curves} --figure {params.stem}"
+        "python -m tsd convergence {input.demos} --out {output.curves} --figure $(dirname {output.png})/$(basename {output.png} .png)"
         " --title {params.task} {params.options} 2> {log}"

@@ -48,6 +48,18 @@ EPISODES_PER_EVAL_SEED = 1000
 MAX_DEFAULT_LOCKSTEP_ENVS = 32
 
 
+def worker_layout(episodes: int, workers: int, envs_per_worker: int | None = None) -> tuple[int, int]:
+    """Worker processes and lockstep environments per worker of an evaluation of ``episodes``.
+
+    At most ``workers`` processes (no more than episodes); each runs its share of the episodes
+    (an even split, rounded up), ``envs_per_worker`` at once, by default all of its share up to
+    MAX_DEFAULT_LOCKSTEP_ENVS.
+    """
+    workers = min(workers, episodes)
+    share = -(-episodes // workers)
+    return workers, int(envs_per_worker) if envs_per_worker else min(share, MAX_DEFAULT_LOCKSTEP_ENVS)
+
+
 def episode_env_seed(episode: int, seed: int) -> int:
     """Environment seed of episode ``episode`` (0-based) of evaluation seed ``seed``."""
     return EVAL_SEED_BASE + int(episode) + EPISODES_PER_EVAL_SEED * int(seed)
@@ -353,9 +365,7 @@ def evaluate(policy_path: str | Path, data: str | Path, episodes: int, seed: int
     # the file checked before any worker starts; each worker (or the in-process run) builds the model
     meta = policy_metadata(policy_path)
     steps = int(max_steps) if max_steps else spec.max_steps
-    workers = min(workers, episodes)
-    per_worker = -(-episodes // workers)
-    envs = int(envs_per_worker) if envs_per_worker else min(per_worker, MAX_DEFAULT_LOCKSTEP_ENVS)
+    workers, envs = worker_layout(episodes, workers, envs_per_worker)
     ids = list(range(episodes))
     chunks = [ids[w::workers] for w in range(workers)]
     if video_episodes and video_dir is None and out is not None:

@@ -1,7 +1,8 @@
 """Content-addressed caching, shown with real Snakemake runs of the smoke configuration.
 
-A rerun without results restores every cached artifact without recomputing; changing one
-parameter recomputes only the rule it feeds (and its dependents); reverting it hits the cache.
+A rerun without results restores every cached artifact without recomputing, into the same or
+another results folder; changing one parameter recomputes only the rule it feeds (and its
+dependents); reverting it hits the cache.
 """
 
 from __future__ import annotations
@@ -64,6 +65,12 @@ def test_rerun_restores_from_cache_and_parameter_changes_recompute_only_dependen
     fifth = run()  # back to the configuration of the first run: all cache hits
     assert computed(fifth) == set()
     assert len(json.loads((work / replay).read_text())["demos"]) == 6
+
+    # another results and figures folder: the keys hold no path, so every artifact is restored
+    moved = run("--config", "results_dir=results/elsewhere", "figures_dir=figures/elsewhere")
+    assert computed(moved) == set()
+    assert {path.replace("results/smoke/", "results/elsewhere/").replace("figures/smoke/", "figures/elsewhere/")
+            for path in computed(first)} <= restored(moved)
 
     # a dry run after a complete run has nothing left to do
     assert "Nothing to be done" in run("-n")

@@ -105,6 +105,8 @@ SLICED_DATASETS = tuple(name for name, spec in DATASETS.items() if spec.kind != 
 EXPANSION_DATASETS = tuple(name for name, spec in DATASETS.items() if spec.kind == "expansion")
 # Whole trajectories: built without TSD masks.
 FULL_DATASETS = tuple(name for name, spec in DATASETS.items() if spec.kind == "full")
+# Built from the demos and their TSD masks (condensed, random and ablation sets).
+MASKED_DATASETS = tuple(name for name in SLICED_DATASETS if name not in FULL_DATASETS)
 
 
 def dataset_spec(name: str) -> DatasetSpec:

@@ -9,6 +9,7 @@ standard library's :mod:`modulefinder` run on the module of the rule's ``python 
 
 from __future__ import annotations
 
+import inspect
 import modulefinder
 import re
 from pathlib import Path
@@ -71,7 +72,8 @@ def test_the_digest_does_not_depend_on_where_the_clone_lives(tmp_path):
 
 
 def _cached_rules(clone: Path) -> dict[str, dict]:
-    """{rule: {"params": its plain params, "module": the M of its `python -m M`}} of cached rules."""
+    """{rule: {"params": its plain params, "module": the M of its `python -m M`, "path_params": its
+    params computed from its input or output paths}} of cached rules."""
     from snakemake.api import SnakemakeApi
     from snakemake.settings.types import ConfigSettings, OutputSettings, Quietness, ResourceSettings
 
@@ -84,7 +86,9 @@ def _cached_rules(clone: Path) -> dict[str, dict]:
             if rule.cache.flag:  # `cache: True`
                 params = {k: v for k, v in rule.params.items() if not callable(v)}
                 module = re.match(r"python -m (\S+) ", rule.shellcmd).group(1)
-                rules[rule.name] = {"params": params, "module": module}
+                path_params = sorted(k for k, v in rule.params.items()
+                                     if callable(v) and {"input", "output"} & set(inspect.signature(v).parameters))
+                rules[rule.name] = {"params": params, "module": module, "path_params": path_params}
     return rules
 
 
@@ -106,12 +110,20 @@ def clone(tmp_path, monkeypatch):
     return copy_repository(tmp_path / "clone")
 
 
+def test_no_cached_rule_keys_the_paths_of_its_own_files(clone):
+    # Snakemake hashes params, not the formatted command: a param made from a rule's input or
+    # output paths would put the results folder into its key (and every key below it)
+    rules = _cached_rules(clone)
+    assert {name: info["path_params"] for name, info in rules.items() if info["path_params"]} == {}
+
+
 def test_editing_any_imported_module_changes_exactly_the_keys_of_the_rules_that_import_it(clone):
     src = clone / "src"
     before = _cached_rules(clone)
-    assert set(before) == {"demos", "demo_images", "replay_check", "tsd_detect", "tsd_figures", "tsd_convergence", "dataset",
-                           "expansion_datasets", "train_policy", "evaluate_policy", "recording_saliency",
-                           "recording_figures", "recording_convergence", "recording_dataset"}
+    assert set(before) == {"demos", "demo_images", "replay_check", "tsd_detect", "tsd_figures", "tsd_convergence",
+                           "full_dataset", "dataset", "expansion_datasets", "train_policy", "evaluate_policy",
+                           "recording_saliency", "recording_figures", "recording_convergence",
+                           "recording_full_dataset", "recording_dataset"}
     needs = {rule: _imported_files(info["module"], src) for rule, info in before.items()}
     for rule, info in before.items():
         # the param names the module the command runs (so a renamed command cannot keep a stale key)

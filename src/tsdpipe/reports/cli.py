@@ -19,6 +19,9 @@ manifest  results/manifest.json: sha256 of every artifact (and of each JSON one 
           timings), the config, the code version
 publish   the result tables and verdicts of README.md and docs/ from a results folder
           (:mod:`tsdpipe.reports.publish`)
+collect   one record from the records of several runs (a task's datasets from each results
+          folder), with the tables, figures and manifest publish reads
+          (:mod:`tsdpipe.reports.collect`)
 archive   a run's record (tables, evaluation records, training summaries, the published
           figures) copied into a folder kept with the code, from which publish reruns
           (:mod:`tsdpipe.reports.archive`)
@@ -37,10 +40,9 @@ from typing import Sequence
 
 import pandas as pd
 
-from tsdcore.phases import PHASES
 from tsdpipe.reports.comparisons import comparison_table, read_comparisons
-from tsdpipe.reports.failures import failure_comparisons, failure_table, pooled_classes
-from tsdpipe.reports.tables import (episode_rows, git_version, manifest_entry, pooled_success, read_failure_table,
+from tsdpipe.reports.failures import failure_comparisons, failure_table
+from tsdpipe.reports.tables import (episode_rows, git_version, manifest_entry, read_failure_table,
                                     success_rows, summary_markdown)
 
 
@@ -60,20 +62,11 @@ def _cmd_summary(args: argparse.Namespace) -> None:
 
 
 def _cmd_figures(args: argparse.Namespace) -> None:
-    from tsdpipe.reports import figures
+    from tsdpipe.reports.figures import result_figures
 
-    frames, success = pd.read_csv(args.frames), pd.read_csv(args.success)
-    pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
-    figures.save(figures.success_vs_frames(pooled), args.success_vs_frames)
-    figures.save(figures.dataset_bars(pooled, figures.ABLATIONS,
-                                      "Ablations: TSD-condensed B2 without agile / without precise segments"),
-                 args.ablations)
-    figures.save(figures.dataset_bars(pooled, figures.EXPANSION,
-                                      "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
-                 args.expansion)
-    figures.save(figures.comparison_forest(read_comparisons(args.comparisons)), args.forest)
-    failures = pooled_classes(read_failure_table(args.failures))
-    figures.save(figures.failure_bars(failures, PHASES), args.failure_bars)
+    result_figures(args.frames, args.success, args.comparisons, args.failures,
+                   {"success_vs_frames": args.success_vs_frames, "ablations": args.ablations,
+                    "expansion": args.expansion, "forest": args.forest, "failure_bars": args.failure_bars})
 
 
 def _cmd_manifest(args: argparse.Namespace) -> None:
@@ -128,6 +121,13 @@ def _cmd_archive(args: argparse.Namespace) -> None:
     from tsdpipe.reports.archive import archive
 
     written = archive(args.results, args.figures, args.out, replace=args.replace)
+    print(f"{args.out}: {len(written)} files")
+
+
+def _cmd_collect(args: argparse.Namespace) -> None:
+    from tsdpipe.reports.collect import collect, read_sources
+
+    written = collect(read_sources(args.source), args.out, repo=args.repo, replace=args.replace)
     print(f"{args.out}: {len(written)} files")
 
 
@@ -206,6 +206,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/default)")
     p.add_argument("--replace", action="store_true", help="overwrite an existing record")
     p.set_defaults(run=_cmd_archive)
+    p = verbs.add_parser("collect", help="one record from the records of several runs, for publish")
+    p.add_argument("--source", nargs="+", action="append", required=True, metavar="RESULTS TASK DATASET",
+                   help="a results folder, a task and its datasets to take from it (repeat per source)")
+    p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/b_sets)")
+    p.add_argument("--repo", type=Path, default=Path("."), help="repository whose commit collects the record")
+    p.add_argument("--replace", action="store_true", help="overwrite an existing record")
+    p.set_defaults(run=_cmd_collect)
     from tsdcore.cli_util import dispatch
 
     return dispatch(parser, argv)

@@ -13,7 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from tsdcore.figure_file import save  # noqa: E402,F401  (one way to write a figure: PNG + PDF)
+from tsdcore.figure_file import save  # noqa: E402  (one way to write a figure: PNG + PDF)
+from tsdcore.phases import PHASES  # noqa: E402
+from tsdpipe.reports.comparisons import read_comparisons  # noqa: E402
+from tsdpipe.reports.failures import pooled_classes  # noqa: E402
+from tsdpipe.reports.tables import pooled_success, read_failure_table  # noqa: E402
 
 # One colour per dataset family: full (3), TSD-condensed (2), random (1), ablations, expansion.
 DATASET_STYLE = {
@@ -216,3 +220,18 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
                  fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def result_figures(frames, success, comparisons, failures, stems: dict) -> None:
+    """Write the run's result figures (PNG + PDF at each stem of ``stems``: ``success_vs_frames``,
+    ``ablations``, ``expansion``, ``forest``, ``failure_bars``) from the paths of its frames,
+    success, comparisons and failures tables."""
+    frames, success = pd.read_csv(frames), pd.read_csv(success)
+    pooled = pooled_success(success).merge(frames[["task", "dataset", "frames"]], on=["task", "dataset"])
+    save(success_vs_frames(pooled), stems["success_vs_frames"])
+    save(dataset_bars(pooled, ABLATIONS, "Ablations: TSD-condensed B2 without agile / without precise segments"),
+         stems["ablations"])
+    save(dataset_bars(pooled, EXPANSION, "Expansion: base A3 + salient intervals vs + as many frames of full demos"),
+         stems["expansion"])
+    save(comparison_forest(read_comparisons(comparisons)), stems["forest"])
+    save(failure_bars(pooled_classes(read_failure_table(failures)), PHASES), stems["failure_bars"])

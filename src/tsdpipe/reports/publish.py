@@ -142,13 +142,21 @@ def claim_table(comparisons: pd.DataFrame, frames: pd.DataFrame) -> list[str]:
                         "excludes 0).*"]
 
 
+def _source_text(source: dict) -> str:
+    """``can B1, B2, B3 in `results` `` for one entry of a collected record's ``collected_from``."""
+    return f"{source['task']} {', '.join(source['datasets'])} in `{source['results']}`"
+
+
 def provenance(manifest: dict | None, success: pd.DataFrame) -> str:
     seeds = ", ".join(str(s) for s in sorted(success["eval_seed"].unique()))
     episodes = ", ".join(str(e) for e in sorted(success["episodes"].unique()))
     where = "results of an unrecorded commit"
     if manifest is not None and manifest.get("code", {}).get("commit"):
         code = manifest["code"]
-        where = f"results of commit {code['commit'][:7]}" + (" (with local changes)" if code.get("dirty") else "")
+        commit = f"commit {code['commit'][:7]}" + (" (with local changes)" if code.get("dirty") else "")
+        sources = manifest.get("collected_from")
+        where = (f"the records of {'; '.join(_source_text(s) for s in sources)}, collected at {commit}"
+                 if sources else f"results of {commit}")
     return (f"*Generated from {where}; evaluation seed {seeds}, {episodes} episodes per policy; success pooled "
             "over training seeds with its 95% Wilson interval.*")
 

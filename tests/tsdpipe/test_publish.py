@@ -189,3 +189,25 @@ def test_a_record_archived_from_a_run_republishes_the_same_documents(run, capsys
     (results / "manifest.json").unlink()
     assert run_cli(reports_cli.main, [*archive[:-1], str(run / "other")]) != 0
     assert "missing" in capsys.readouterr().err and not (run / "other").exists()
+
+
+def test_the_committed_documents_hold_what_publish_writes_from_the_committed_record(tmp_path):
+    """README.md's and docs/results.md's generated blocks, and the figures they show, are those
+    `reports publish` writes from runs/verdict: nothing in them was typed or left stale."""
+    from pathlib import Path
+
+    from tsdpipe.reports.publish import FIGURES
+
+    repo = Path(__file__).resolve().parents[2]
+    record = repo / "runs" / "verdict"
+    copies = {name: tmp_path / name for name in ("README.md", "docs/results.md")}
+    for name, copy in copies.items():
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        copy.write_text((repo / name).read_text())
+    assert run_cli(reports_cli.main, ["publish", *map(str, copies.values()), "--results", str(record),
+                                      "--figures", str(record / "figures"),
+                                      "--figure-dir", str(tmp_path / "docs" / "figures")]) == 0
+    for name, copy in copies.items():
+        assert copy.read_text() == (repo / name).read_text(), f"{name}: rerun reports publish (runs/verdict)"
+    for figure in FIGURES.values():
+        assert (repo / "docs" / "figures" / figure).read_bytes() == (record / "figures" / figure).read_bytes()

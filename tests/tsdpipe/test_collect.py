@@ -125,3 +125,19 @@ def test_an_existing_record_is_kept_unless_replaced_and_a_failed_collect_leaves_
     assert _collect(runs, out, "--replace") != 0
     assert "B1.json: not a frame-count row" in capsys.readouterr().err
     assert (out / "tables" / "success.csv").read_text() == before and not list(runs.glob(".record.*"))
+
+
+def test_a_record_is_collected_again_from_its_own_sources_with_more(runs, capsys):
+    record = runs / "record"
+    assert _collect(runs, record, sources=(("default", "can"),)) == 0
+    more = ["collect", "--out", str(record), "--replace", "--sources-of", str(record),
+            "--source", str(runs / "five_tasks"), "square", "B1", "B2", "B3"]
+    assert run_cli(reports_cli.main, more) == 0
+    success = (record / "tables" / "success.csv").read_text()
+    assert "can,B3,0,0,30,27," in success and "square,B3,0,0,30,25," in success
+    assert [s["task"] for s in json.loads((record / "manifest.json").read_text())["collected_from"]] == ["can", "square"]
+
+    assert run_cli(reports_cli.main, ["collect", "--out", str(runs / "x"), "--sources-of", str(runs / "default")]) != 0
+    assert "not a collected record" in capsys.readouterr().err
+    assert run_cli(reports_cli.main, ["collect", "--out", str(runs / "x")]) != 0
+    assert "give --source RESULTS TASK DATASET... or --sources-of RECORD" in capsys.readouterr().err

@@ -125,9 +125,12 @@ def _cmd_archive(args: argparse.Namespace) -> None:
 
 
 def _cmd_collect(args: argparse.Namespace) -> None:
-    from tsdpipe.reports.collect import collect, read_sources
+    from tsdpipe.reports.collect import collect, read_sources, recorded_sources
 
-    written = collect(read_sources(args.source), args.out, repo=args.repo, replace=args.replace)
+    sources = (recorded_sources(args.sources_of) if args.sources_of else []) + read_sources(args.source or [])
+    if not sources:
+        raise ValueError("collect: give --source RESULTS TASK DATASET... or --sources-of RECORD")
+    written = collect(sources, args.out, repo=args.repo, replace=args.replace)
     print(f"{args.out}: {len(written)} files")
 
 
@@ -207,8 +210,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--replace", action="store_true", help="overwrite an existing record")
     p.set_defaults(run=_cmd_archive)
     p = verbs.add_parser("collect", help="one record from the records of several runs, for publish")
-    p.add_argument("--source", nargs="+", action="append", required=True, metavar="RESULTS TASK DATASET",
+    p.add_argument("--source", nargs="+", action="append", metavar="RESULTS TASK DATASET",
                    help="a results folder, a task and its datasets to take from it (repeat per source)")
+    p.add_argument("--sources-of", type=Path, default=None, metavar="RECORD",
+                   help="also every source a collected record was made from (its manifest), before the --source ones")
     p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/b_sets)")
     p.add_argument("--repo", type=Path, default=Path("."), help="repository whose commit collects the record")
     p.add_argument("--replace", action="store_true", help="overwrite an existing record")

@@ -152,3 +152,13 @@ def read_sources(items: Sequence[Sequence[str]]) -> list[tuple[str, str, list[st
         triples.append((item[0], item[1], list(item[2:])))
     return triples
 
+
+
+def recorded_sources(record: str | Path) -> list[tuple[str, str, list[str]]]:
+    """The sources a collected record was made from (its manifest's ``collected_from``), to
+    collect it again with more; ValueError naming the record where it is not a collected one."""
+    manifest = Path(record) / "manifest.json"
+    sources = read_json(manifest).get("collected_from") if manifest.is_file() else None
+    if not sources:
+        raise ValueError(f"{record}: not a collected record (no collected_from in {manifest})")
+    return [(s["results"], s["task"], list(s["datasets"])) for s in sources]

@@ -60,7 +60,7 @@ def _collect(runs, out, *extra, sources=(("default", "can"), ("five_tasks", "squ
 
 
 def test_a_collected_record_holds_the_sources_tables_and_publishes(runs):
-    record = runs / "runs" / "b_sets"
+    record = runs / "runs" / "verdict"
     assert _collect(runs, record) == 0
 
     # the tables are those of the report verbs on the sources' own records
@@ -80,7 +80,7 @@ def test_a_collected_record_holds_the_sources_tables_and_publishes(runs):
     assert [(s["task"], s["datasets"], s["code"]) for s in manifest["collected_from"]] == [
         ("can", ["B1", "B2", "B3"], None), ("square", ["B1", "B2", "B3"], {"commit": "1234567abc"})]
     assert "square/eval/B2/seed1.json" in manifest["artifacts"] and "tables/success.csv" in manifest["artifacts"]
-    assert not list(record.parent.glob(".b_sets.*"))  # no staging folder left
+    assert not list(record.parent.glob(".verdict.*"))  # no staging folder left
 
     readme = runs / "README.md"
     readme.write_text(GLANCE)

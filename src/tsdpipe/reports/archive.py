@@ -21,12 +21,41 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Callable
 
 from tsdpipe.reports.publish import FIGURES
 
-# What a record keeps of a results folder, as glob patterns relative to it.
-KEPT = ("tables/*.csv", "tables/*.md", "summary.md", "manifest.json", "*/eval/*/seed*.json",
-        "*/policies/*/seed*/train.json", "*/datasets/*.json")
+# The per-policy and per-dataset records of a results folder, as glob patterns relative to it.
+EVALUATIONS = "*/eval/*/seed*.json"
+TRAININGS = "*/policies/*/seed*/train.json"
+FRAME_ROWS = "*/datasets/*.json"
+# What a record keeps of a results folder.
+KEPT = ("tables/*.csv", "tables/*.md", "summary.md", "manifest.json", EVALUATIONS, TRAININGS, FRAME_ROWS)
+
+
+def write_record(out: Path, replace: bool, fill: Callable[[Path], None]) -> list[Path]:
+    """Make a record in ``out`` by ``fill(folder)``; the files written.
+
+    ValueError when ``out`` already holds a record and ``replace`` is false. ``fill`` writes into a
+    staging folder beside ``out``, moved into place when it returns: a ``fill`` that fails leaves
+    an existing record as it was (and a staging folder left by a killed one is cleared first).
+    """
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not replace:
+        raise ValueError(f"{out} already holds a record; pass --replace to overwrite it")
+    staging = out.with_name(f".{out.name}.staging")
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    try:
+        fill(staging)
+        if out.exists():
+            shutil.rmtree(out)
+        staging.rename(out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return sorted(p for p in out.rglob("*") if p.is_file())
 
 
 def archive(results: Path, figures: Path, out: Path, replace: bool = False) -> list[Path]:
@@ -42,19 +71,14 @@ def archive(results: Path, figures: Path, out: Path, replace: bool = False) -> l
     missing += [str(figures / name) for name in FIGURES.values() if not (figures / name).is_file()]
     if missing:
         raise ValueError(f"not a finished run's results: missing {', '.join(missing)}")
-    if out.exists() and any(out.iterdir()) and not replace:
-        raise ValueError(f"{out} already holds a record; pass --replace to overwrite it")
-    if out.exists() and replace:
-        shutil.rmtree(out)
-    written = []
-    for source in files:
-        target = out / source.relative_to(results)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(source, target)
-        written.append(target)
-    for name in FIGURES.values():
-        target = out / "figures" / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(figures / name, target)
-        written.append(target)
-    return written
+
+    def fill(folder: Path) -> None:
+        for source in files:
+            target = folder / source.relative_to(results)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, target)
+        (folder / "figures").mkdir()
+        for name in FIGURES.values():
+            shutil.copyfile(figures / name, folder / "figures" / name)
+
+    return write_record(out, replace, fill)

@@ -214,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="a results folder, a task and its datasets to take from it (repeat per source)")
     p.add_argument("--sources-of", type=Path, default=None, metavar="RECORD",
                    help="also every source a collected record was made from (its manifest), before the --source ones")
-    p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/b_sets)")
+    p.add_argument("--out", type=Path, required=True, help="the record's folder (e.g. runs/verdict)")
     p.add_argument("--repo", type=Path, default=Path("."), help="repository whose commit collects the record")
     p.add_argument("--replace", action="store_true", help="overwrite an existing record")
     p.set_defaults(run=_cmd_collect)

@@ -1,7 +1,7 @@
 """A record collected from the records of several runs, published like one run's.
 
 ``python -m tsdpipe.reports collect --source results can B1 B2 B3 --source results/five_tasks
-transport B1 B2 B3 --out runs/b_sets`` takes, from each source (a pipeline run's results folder,
+transport B1 B2 B3 --out runs/verdict`` takes, from each source (a pipeline run's results folder,
 one task, some of its datasets), the small files :mod:`tsdpipe.reports.archive` keeps of a run:
 every evaluation record ``<task>/eval/<dataset>/seed<s>.json``, its training summary
 ``<task>/policies/<dataset>/seed<s>/train.json`` and the dataset's frame-count row
@@ -21,7 +21,6 @@ checked before anything is written, and an existing record is replaced only when
 from __future__ import annotations
 
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -29,6 +28,7 @@ import pandas as pd
 
 from tsdcore.cli_util import read_json, write_json
 from tsdpipe.datasets.registry import DATASETS
+from tsdpipe.reports.archive import EVALUATIONS, FRAME_ROWS, TRAININGS, write_record
 from tsdpipe.reports.comparisons import comparison_table, read_comparisons
 from tsdpipe.reports.cost import cost_table
 from tsdpipe.reports.failures import failure_comparisons, failure_table
@@ -74,9 +74,9 @@ def write_tables(out: Path) -> None:
     each table written and read back as the pipeline's rules pass it on."""
     from tsdpipe.datasets.build import main as datasets_main
 
-    evals = sorted(out.glob("*/eval/*/seed*.json"))
-    trainings = sorted(out.glob("*/policies/*/seed*/train.json"))
-    rows = [str(p) for p in sorted(out.glob("*/datasets/*.json"))]
+    evals = sorted(out.glob(EVALUATIONS))
+    trainings = sorted(out.glob(TRAININGS))
+    rows = [str(p) for p in sorted(out.glob(FRAME_ROWS))]
     tables, figures = out / "tables", out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     path = {name: tables / f"{name}.csv" for name in ("frames", "success", "comparisons", "failures",
@@ -105,7 +105,6 @@ def collect(sources: Sequence[tuple[str | Path, str, Sequence[str]]], out: Path,
     inconsistent record (:func:`source_files`), or ``out`` already holding a record when
     ``replace`` is false.
     """
-    out = Path(out)
     taken, copies, provenance = {}, {}, []
     for results, task, datasets in sources:
         results = Path(results)
@@ -117,29 +116,19 @@ def collect(sources: Sequence[tuple[str | Path, str, Sequence[str]]], out: Path,
             for path in source_files(results, task, dataset):
                 copies[path.relative_to(results)] = path
         manifest = results / "manifest.json"
-        commit = read_json(manifest).get("code") if manifest.is_file() else None
-        provenance.append({"results": str(results), "task": task, "datasets": list(datasets), "code": commit})
-    if out.exists() and any(out.iterdir()) and not replace:
-        raise ValueError(f"{out} already holds a record; pass --replace to overwrite it")
-    # made beside the target, then moved into place: a failure leaves the old record as it was
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+        code = read_json(manifest).get("code") if manifest.is_file() else None
+        provenance.append({"results": str(results), "task": task, "datasets": list(datasets), "code": code})
+
+    def fill(folder: Path) -> None:
         for relative, source in copies.items():
-            (staging / relative).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source, staging / relative)
-        write_tables(staging)
-        artifacts = {str(p.relative_to(staging)): manifest_entry(p)
-                     for p in sorted(staging.rglob("*")) if p.is_file()}
-        write_json(staging / "manifest.json", {"code": git_version(Path(repo)), "config": None,
-                                               "collected_from": provenance, "artifacts": artifacts})
-        if out.exists():
-            shutil.rmtree(out)
-        staging.rename(out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return sorted(p for p in out.rglob("*") if p.is_file())
+            (folder / relative).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, folder / relative)
+        write_tables(folder)
+        artifacts = {str(p.relative_to(folder)): manifest_entry(p) for p in sorted(folder.rglob("*")) if p.is_file()}
+        write_json(folder / "manifest.json", {"code": git_version(Path(repo)), "config": None,
+                                              "collected_from": provenance, "artifacts": artifacts})
+
+    return write_record(Path(out), replace, fill)
 
 
 def read_sources(items: Sequence[Sequence[str]]) -> list[tuple[str, str, list[str]]]:
@@ -151,7 +140,6 @@ def read_sources(items: Sequence[Sequence[str]]) -> list[tuple[str, str, list[st
             raise ValueError(f"--source {' '.join(item)}: give a results folder, a task and at least one dataset")
         triples.append((item[0], item[1], list(item[2:])))
     return triples
-
 
 
 def recorded_sources(record: str | Path) -> list[tuple[str, str, list[str]]]:

@@ -52,14 +52,15 @@ PAIRS = ("B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_who
          "B2_decimated_joined:B3,B2_decimated_joined:B1_joined")
 
 
-def pipeline_params(results: Path):
-    """The BuildParams the run built its datasets with (``manifest.json``'s config, ``datasets``)."""
+def pipeline_params(results: Path, task: str):
+    """The BuildParams the run built ``task``'s datasets with (``manifest.json``'s config: the
+    ``datasets`` section, with the task's own settings over it)."""
     from tsdpipe.datasets.registry import BuildParams, settings_from_mapping
 
-    config = json.loads((results / "manifest.json").read_text())["config"]
-    section = {k: v for k, v in config.get("datasets", {}).items()
-               if k in {f.name for f in dataclasses.fields(BuildParams)}}
-    return settings_from_mapping(BuildParams, section, what="datasets")
+    datasets = json.loads((results / "manifest.json").read_text())["config"].get("datasets", {})
+    section = {k: v for k, v in datasets.items() if k in {f.name for f in dataclasses.fields(BuildParams)}}
+    section.update(datasets.get("tasks", {}).get(task, {}))
+    return settings_from_mapping(BuildParams, section, what=f"datasets of {task}")
 
 
 def cut_at(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -96,7 +97,7 @@ def build_arms(results: Path, task: str, work: Path, arms) -> dict[str, Path]:
     from tsdpipe.datasets.build import build
 
     source = results / task
-    params = pipeline_params(results)
+    params = pipeline_params(results, task)
     demos, saliency = source / "demos.hdf5", source / "saliency.h5"
     paths = {name: source / "datasets" / f"{name}.hdf5" for name in ("B3", "B2", "B1")}
     work.mkdir(parents=True, exist_ok=True)

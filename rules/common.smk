@@ -23,12 +23,15 @@ from tsdpipe.datasets.registry import (
     MASKED_DATASETS,
     SCHEMA_PATH,
     SLICED_DATASETS,
-    BuildParams,
     ExpansionParams,
     config_schema,
 )
 from tsdpipe.workflow import codedigest, runlock
-from tsdpipe.workflow.config import coerce_strings, cross_field_errors
+from tsdpipe.workflow.config import (
+    coerce_strings,
+    cross_field_errors,
+    task_build_settings,
+)
 
 REPO = Path(workflow.basedir)
 
@@ -176,9 +179,11 @@ def settings_options(section, settings_class):
     )
 
 
-def dataset_options():
-    """Options of `python -m tsdpipe.datasets build`: the datasets section's build settings."""
-    return settings_options(config["datasets"], BuildParams)
+def dataset_options(task=None):
+    """Options of `python -m tsdpipe.datasets build`: the build settings of a task's datasets
+    (datasets.tasks.<task> over the datasets section's); the section's alone for recordings.
+    """
+    return " ".join(set_options(task_build_settings(config, task)))
 
 
 def expansion_options():

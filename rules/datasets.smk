@@ -55,7 +55,7 @@ rule full_dataset:
     params:
         task="{task}",
         name="{name}",
-        options=dataset_options(),
+        options=lambda wildcards: dataset_options(wildcards.task),
         code=DATASET_CODE,
     shell:
         "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
@@ -89,7 +89,7 @@ rule dataset:
     params:
         task="{task}",
         name="{name}",
-        options=dataset_options(),
+        options=lambda wildcards: dataset_options(wildcards.task),
         code=DATASET_CODE,
     shell:
         "python -m tsdpipe.datasets build --task {params.task} --name {params.name}"
@@ -126,7 +126,7 @@ rule expansion_datasets:
         runtime=60,
     params:
         task="{task}",  # the cache key hashes params, not wildcards
-        options=dataset_options(),
+        options=lambda wildcards: dataset_options(wildcards.task),
         expansion=expansion_options(),
         code=EXPANSION_CODE,
     shell:

@@ -138,3 +138,25 @@ def test_policy_datasets_limit_the_trainings_not_the_datasets(tmp_path, snakemak
     assert trained == {"B1"} and {"B1", "B2"} <= built
     trained, built = trained_and_built("{tasks: {lift: {datasets: []}}}")
     assert trained == set() and {"B1", "B2"} <= built
+
+
+def test_a_task_s_own_build_settings_reach_its_datasets_only(tmp_path, snakemake_run):
+    def build_commands(datasets):
+        proc = snakemake_run(tmp_path, "-n", "--printshellcmds", "--configfile", str(REPO / "configs" / "smoke.yaml"),
+                             "--config", "tasks=[lift,can]", f"datasets={datasets}", check=False)
+        lines = [line.removeprefix("Shell command: ") for line in (proc.stdout + proc.stderr).splitlines()]
+        builds = [line for line in lines if line.startswith("python -m tsdpipe.datasets")]
+        return proc, {task: [line for line in builds if f"--task {task} " in line] for task in ("lift", "can")}
+
+    proc, builds = build_commands("{tasks: {can: {budget_fraction: 0.6, layout: joined}}}")
+    assert proc.returncode == 0, proc.stderr
+    assert builds["can"] and all("--set budget_fraction=0.6 " in line and "--set layout=joined " in line
+                                 for line in builds["can"])
+    assert builds["lift"] and all("--set budget_fraction=0.75 " in line and "--set layout=segments " in line
+                                  for line in builds["lift"])
+    # an unknown setting, a value out of bounds, and settings that conflict once merged are named
+    for override, named in [("{can: {budget: 0.6}}", "datasets.tasks.can: unknown setting(s) ['budget']"),
+                            ("{can: {budget_fraction: 1.5}}", "datasets.tasks.can: budget_fraction: 1.5 violates"),
+                            ("{can: {transitional: decimated}}", "datasets.tasks.can: transitional 'decimated'")]:
+        proc, _ = build_commands(f"{{tasks: {override}}}")
+        assert proc.returncode != 0 and named in proc.stdout + proc.stderr, (override, proc.stderr[-2000:])

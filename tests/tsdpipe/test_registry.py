@@ -20,7 +20,7 @@ def _json_types(annotation) -> set[str]:
 
 
 @pytest.mark.parametrize("cls, section", [
-    (registry.BuildParams, lambda s: {k: v for k, v in s.items() if k not in ("names", "expansion")}),
+    (registry.BuildParams, lambda s: {k: v for k, v in s.items() if k not in ("names", "expansion", "tasks")}),
     (registry.ExpansionParams, lambda s: s["expansion"]["properties"]),
 ])
 def test_the_schema_documents_exactly_the_settings_fields(cls, section):

@@ -56,14 +56,43 @@ def coerce_strings(config, schema: dict, root: dict | None = None):
     return config
 
 
+def task_build_settings(config: dict, task: str | None = None) -> dict:
+    """The build settings of a task's datasets: the ``datasets`` section's, with the task's own
+    (``datasets.tasks.<task>``) over them; the section's alone for ``task`` None (recordings).
+
+    Values are as the config holds them (an override from ``--config`` may still be a string,
+    which the build CLI converts like any ``--set`` value).
+    """
+    import dataclasses
+
+    from tsdpipe.datasets.registry import BuildParams
+
+    section = config["datasets"]
+    settings = {f.name: section[f.name] for f in dataclasses.fields(BuildParams)}
+    if task is not None:
+        settings.update(section.get("tasks", {}).get(task, {}))
+    return settings
+
+
 def cross_field_errors(config: dict) -> list[str]:
     """Problems between sections that a schema cannot express (config with defaults filled)."""
     import dataclasses
 
-    from tsdpipe.datasets.registry import DATASETS, BuildParams
+    from tsdpipe.datasets.registry import DATASETS, BuildParams, settings_from_mapping
 
-    build = BuildParams(**{f.name: config["datasets"][f.name] for f in dataclasses.fields(BuildParams)})
+    build = BuildParams(**task_build_settings(config))
     problems = [f"datasets: {problem}" for problem in build.conflicts()]
+    known = [f.name for f in dataclasses.fields(BuildParams)]
+    for task, overrides in config["datasets"].get("tasks", {}).items():
+        where = f"datasets.tasks.{task}"
+        unknown = sorted(set(overrides) - set(known))
+        if unknown:
+            problems.append(f"{where}: unknown setting(s) {unknown}; known: {known}")
+            continue
+        try:
+            settings_from_mapping(BuildParams, task_build_settings(config, task), what=where)
+        except ValueError as err:
+            problems.append(str(err))
     expansion = [n for n in config["datasets"]["names"] if DATASETS[n].kind == "expansion"]
     if expansion and config["demos"]["source"] != "scripted":
         problems.append(f"datasets.names: {', '.join(expansion)} re-record demos with the scripted expert, which "

@@ -17,8 +17,11 @@ frames dropped, with arms built from the run's own demos and TSD masks:
 Every arm is trained with the pipeline's recipe and ``--seeds`` training seeds and evaluated on
 the same ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed) by
 :mod:`benchmarks.failure_study`, which prints the failure classes and the paired differences
-(``--pairs``) and writes ``failure_study_seed<eval seed>*`` to ``--out``. Slices of the arms
-(``--arms``) may run at once in one ``--work``; a run with every arm then only reads their results.
+(``--pairs``) and writes ``failure_study_seed<eval seed>*`` to ``--out``. Then the verdict under
+each construction (:data:`CONSTRUCTIONS`: its condensed arm against B3 and against its random arm,
+in success and in progress, beside its frame counts) is printed and written to
+``constructions_seed<eval seed>.csv`` and ``.md``. Slices of the arms (``--arms``) may run at once
+in one ``--work``; a run with every arm then only reads their results.
 
     python benchmarks/construction_study.py --results results --task can --seeds 0,1,2
 """
@@ -47,17 +50,38 @@ REBUILT = {
     "B2_decimated_joined": ("B2", {"layout": "joined", "transitional": "decimated"}),
 }
 ARMS = ("B3", "B2", "B1", "B3_cut", *REBUILT)
+# construction -> (its condensed arm, the random arm it is compared with): a decimated fill is a rule
+# for the condensed set alone, so its random arm is the random set in the same layout.
+CONSTRUCTIONS = {
+    "segments": ("B2", "B1"),
+    "whole_demos": ("B2_whole", "B1_whole"),
+    "joined": ("B2_joined", "B1_joined"),
+    "decimated, whole_demos": ("B2_decimated_whole", "B1_whole"),
+    "decimated, joined": ("B2_decimated_joined", "B1_joined"),
+}
 PAIRS = ("B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_whole:B3,"
          "B2_joined:B3,B2_joined:B1_joined,B2_decimated_whole:B3,B2_decimated_whole:B1_whole,"
          "B2_decimated_joined:B3,B2_decimated_joined:B1_joined")
 
 
-def pipeline_params(results: Path, task: str):
-    """The BuildParams the run built ``task``'s datasets with (``manifest.json``'s config: the
-    ``datasets`` section, with the task's own settings over it)."""
+def pipeline_params(results: Path, task: str, config_files=()):
+    """The BuildParams the run built ``task``'s datasets with: the ``datasets`` section of the
+    run's config, with the task's own settings over it. The config is ``manifest.json``'s where the
+    run wrote one (a finished ``all``), else ``config.yaml`` with ``config_files`` over it, as the
+    run was started (:func:`build_arms` checks that B2 and B1 rebuilt with them are the run's)."""
+    import yaml
+
     from tsdpipe.datasets.registry import BuildParams, settings_from_mapping
 
-    datasets = json.loads((results / "manifest.json").read_text())["config"].get("datasets", {})
+    manifest = results / "manifest.json"
+    if manifest.is_file():
+        datasets = json.loads(manifest.read_text())["config"].get("datasets", {})
+    else:
+        datasets = {}
+        for path in (REPO / "config.yaml", *config_files):
+            section = (yaml.safe_load(Path(path).read_text()) or {}).get("datasets", {})
+            tasks = {**datasets.get("tasks", {}), **section.get("tasks", {})}
+            datasets = {**datasets, **section, "tasks": tasks}
     section = {k: v for k, v in datasets.items() if k in {f.name for f in dataclasses.fields(BuildParams)}}
     section.update(datasets.get("tasks", {}).get(task, {}))
     return settings_from_mapping(BuildParams, section, what=f"datasets of {task}")
@@ -91,13 +115,13 @@ def build_cut_full(demo_file: Path, saliency: Path, out: Path, params) -> dict:
                           file_attrs={"dataset": "B3_cut"})
 
 
-def build_arms(results: Path, task: str, work: Path, arms) -> dict[str, Path]:
+def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> dict[str, Path]:
     """The dataset file of every arm of ``arms``: the run's own, or built into ``work`` (reused
     when there)."""
     from tsdpipe.datasets.build import build
 
     source = results / task
-    params = pipeline_params(results, task)
+    params = pipeline_params(results, task, config_files)
     demos, saliency = source / "demos.hdf5", source / "saliency.h5"
     paths = {name: source / "datasets" / f"{name}.hdf5" for name in ("B3", "B2", "B1")}
     work.mkdir(parents=True, exist_ok=True)
@@ -110,18 +134,102 @@ def build_arms(results: Path, task: str, work: Path, arms) -> dict[str, Path]:
                              f"{rebuilt['segments']} segments, the run's {recorded['frames']} in "
                              f"{recorded['segments']}: not the run's settings")
         check.unlink()
-    rows = {}
     for arm, (name, changes) in REBUILT.items():
         paths[arm] = work / f"{arm}.hdf5"
         if arm in arms and not paths[arm].is_file():
-            rows[arm] = build(demos, saliency, name, paths[arm], dataclasses.replace(params, **changes))
+            row = build(demos, saliency, name, paths[arm], dataclasses.replace(params, **changes))
+            built(arm, row, work)
     paths["B3_cut"] = work / "B3_cut.hdf5"
     if "B3_cut" in arms and not paths["B3_cut"].is_file():
-        rows["B3_cut"] = build_cut_full(demos, saliency, paths["B3_cut"], params)
-    for name, row in rows.items():
-        print(f"{name}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames "
-              f"({row['frames_read']} read by training windows)", flush=True)
+        built("B3_cut", build_cut_full(demos, saliency, paths["B3_cut"], params), work)
     return paths
+
+
+def built(arm: str, row: dict, work: Path) -> None:
+    """Keep a rebuilt arm's frame-count row beside its file (``<arm>.json``), and print it."""
+    (work / f"{arm}.json").write_text(json.dumps(row, indent=2, sort_keys=True) + "\n")
+    print(f"{arm}: {row['demos']} demos, {row['segments']} segments, {row['frames']} frames "
+          f"({row['frames_read']} read by training windows)", flush=True)
+
+
+def frame_rows(results: Path, task: str, work: Path, arms) -> dict[str, dict]:
+    """The frame-count row of every arm: the run's datasets' rows, and the rebuilt arms' own."""
+    rows = {}
+    for arm in arms:
+        path = (results / task / "datasets" / f"{arm}.json" if arm in ("B3", "B2", "B1") else work / f"{arm}.json")
+        if path.is_file():
+            rows[arm] = json.loads(path.read_text())
+    return rows
+
+
+def construction_table(differences, rows: dict[str, dict]):
+    """The verdict under each construction whose arms were compared.
+
+    Parameters
+    ----------
+    differences : rows of ``failure_study_seed<eval seed>_differences.csv`` (columns ``dataset_a,
+        dataset_b, metric, diff, ci_low, ci_high, resolved, mean_a``).
+    rows : frame-count row per arm (:func:`frame_rows`).
+
+    Returns
+    -------
+    One row per construction of :data:`CONSTRUCTIONS` with both of its comparisons (against B3 and
+    against its random arm), each in ``success`` and ``progress``: the difference and its interval
+    (fractions), whether it is resolved, and the condensed arm's success and frame counts.
+    """
+    import pandas as pd
+
+    def lookup(a, b, metric):
+        hit = differences[(differences["dataset_a"] == a) & (differences["dataset_b"] == b)
+                          & (differences["metric"] == metric)]
+        return None if hit.empty else hit.iloc[0]
+
+    table = []
+    for construction, (condensed, random) in CONSTRUCTIONS.items():
+        line = {"construction": construction, "condensed": condensed, "random": random}
+        for reference, label in (("B3", "vs_full"), (random, "vs_random")):
+            for metric in ("success", "progress"):
+                hit = lookup(condensed, reference, metric)
+                line.update({f"{label}_{metric}": None if hit is None else hit["diff"],
+                             f"{label}_{metric}_low": None if hit is None else hit["ci_low"],
+                             f"{label}_{metric}_high": None if hit is None else hit["ci_high"],
+                             f"{label}_{metric}_resolved": None if hit is None else bool(hit["resolved"])})
+                if metric == "success" and hit is not None:
+                    line["success"] = hit["mean_a"]
+        if line.get("vs_full_success") is None and line.get("vs_random_success") is None:
+            continue
+        row = rows.get(condensed, {})
+        line.update({"frames": row.get("frames"), "frames_read": row.get("frames_read"),
+                     "segments": row.get("segments")})
+        table.append(line)
+    return pd.DataFrame(table)
+
+
+def construction_markdown(table, eval_seed: int) -> str:
+    """:func:`construction_table` as a markdown table (differences in percentage points, ``*``
+    resolved)."""
+    import pandas as pd
+
+    def cell(line, key):
+        if not pd.notna(line.get(key)):
+            return "not measured"
+        mark = "*" if line[f"{key}_resolved"] else ""
+        return f"{100 * line[key]:+.1f} [{100 * line[key + '_low']:+.1f}, {100 * line[key + '_high']:+.1f}]{mark}"
+
+    head = ("| construction (condensed / random arm) | condensed success | frames (read) | B2 − B3 success "
+            "| B2 − B3 progress | B2 − B1 success | B2 − B1 progress |")
+    lines = [head, "|" + "---|" * 7]
+    for _, line in table.iterrows():
+        line = line.to_dict()
+        frames = f"{line['frames']:.0f} ({line['frames_read']:.0f})" if pd.notna(line.get("frames")) else "?"
+        lines.append(f"| {line['construction']} ({line['condensed']} / {line['random']}) | {100 * line['success']:.1f}% "
+                     f"| {frames} | {cell(line, 'vs_full_success')} | {cell(line, 'vs_full_progress')} "
+                     f"| {cell(line, 'vs_random_success')} | {cell(line, 'vs_random_progress')} |")
+    lines.append("")
+    lines.append(f"*Evaluation seed {eval_seed}; percentage points with 95% paired intervals over training seeds "
+                 "and shared episodes; * resolved. B2 and B1 stand for each construction's own condensed and "
+                 "random arms.*")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
@@ -133,6 +241,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--eval-seed", type=int, default=1000)
+    parser.add_argument("--configfile", type=Path, action="append", default=[],
+                        help="the run's --configfile (over config.yaml), where its results hold no manifest.json")
     parser.add_argument("--work", type=Path, default=REPO / ".cache" / "construction_study")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "construction_study")
     args = parser.parse_args(argv)
@@ -142,7 +252,8 @@ def main(argv=None) -> int:
         parser.error(f"unknown arm {unknown[0]!r}; known: {', '.join(ARMS)}")
     import failure_study
 
-    paths = build_arms(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms", arms)
+    paths = build_arms(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms", arms,
+                       args.configfile)
     pairs = ",".join(p for p in args.pairs.split(",") if p and set(p.split(":")) <= set(arms))
     forwarded = ["--task", args.task, "--data", str(paths["B3"]), "--variants", "", "--seeds", args.seeds,
                  "--episodes", str(args.episodes), "--eval-seed", str(args.eval_seed),
@@ -150,7 +261,21 @@ def main(argv=None) -> int:
     forwarded += [f"--data-variant={arm}={paths[arm]}" for arm in arms]
     if pairs:
         forwarded += ["--pairs", pairs]
-    return failure_study.main(forwarded)
+    status = failure_study.main(forwarded)
+    differences_csv = args.out / f"failure_study_seed{args.eval_seed}_differences.csv"
+    if status or not pairs:
+        return status
+    import pandas as pd
+
+    table = construction_table(pd.read_csv(differences_csv),
+                               frame_rows(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms",
+                                          arms))
+    stem = args.out / f"constructions_seed{args.eval_seed}"
+    table.to_csv(stem.with_suffix(".csv"), index=False)
+    text = construction_markdown(table, args.eval_seed)
+    stem.with_suffix(".md").write_text(text)
+    print(text)
+    return 0
 
 
 if __name__ == "__main__":

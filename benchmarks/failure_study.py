@@ -13,7 +13,9 @@ Printed, and written to ``--out``:
   (:func:`tsdpipe.reports.failures.failure_table`, the ``dataset`` column holding the variant);
 - ``failure_study_seed<eval seed>_comparisons.csv``: each variant minus ``--reference``
   (``baseline``) in the share of episodes failing after each phase (paired hierarchical
-  bootstrap over seeds and episodes; the difference in success is printed);
+  bootstrap over seeds and episodes);
+- ``failure_study_seed<eval seed>_differences.csv``: the same pairs in success and in progress
+  (:func:`tsdpipe.reports.comparisons.comparison_table`, printed too);
 - ``failure_study_seed<eval seed>.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
@@ -213,6 +215,7 @@ def main(argv=None) -> int:
     stem = f"failure_study_seed{args.eval_seed}"
     table.to_csv(out / f"{stem}.csv", index=False)
     success = comparison_table(episodes, pairs)
+    success.to_csv(out / f"{stem}_differences.csv", index=False)
     phases = failure_comparisons(episodes, pairs)
     phases.to_csv(out / f"{stem}_comparisons.csv", index=False)
     pooled = pooled_classes(table).sort_values("dataset", key=lambda c: c.map(names.index), kind="stable")

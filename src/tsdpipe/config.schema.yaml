@@ -175,9 +175,8 @@ properties:
       tasks:
         description: >
           Build settings of one task's datasets over the ones above (any of them but names and
-          expansion), e.g. {transport: {budget_fraction: 0.843}}: the paper's B2 keeps 84.3% of
-          Transport's frames and 57.4% of Can's, where budget_fraction's default keeps 75% of every
-          task's (its "25% less data on average"). Checked like the settings above.
+          expansion), e.g. {transport: {budget_fraction: 0.843}}, the paper's share of Transport's
+          frames (docs/datasets.md). Checked like the settings above.
         type: object
         propertyNames: {$ref: "#/properties/tasks/items"}
         additionalProperties: {type: object}

@@ -13,7 +13,8 @@
 #   paper's mechanism read by phase (B2_no_precise - B2, B2_no_agile - B2) on the two competent tasks
 #   where the datasets separate; Lift saturates and Transport's B3 is below its floor.
 # Left out of training, and why (docs/studies.md):
-#   tool_hang: no recipe is expected to learn it on a CPU (no floor).
+#   tool_hang: the Transport recipe lifts the frame and does not stand it in its mount (0/30 on the
+#   development seed at 20000 steps, docs/studies.md, "Tool Hang"); no floor.
 # Dataset expansion re-records salient intervals with the experts: at 100 demos about two hours
 # each for Transport and Tool Hang here (docs/datasets.md, "Dataset expansion");
 # --config 'datasets={expansion: {held_out_share: 0.2}}' records a fifth of that.

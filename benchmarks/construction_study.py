@@ -49,7 +49,9 @@ REBUILT = {
     "B2_decimated_whole": ("B2", {"layout": "whole_demos", "transitional": "decimated"}),
     "B2_decimated_joined": ("B2", {"layout": "joined", "transitional": "decimated"}),
 }
-ARMS = ("B3", "B2", "B1", "B3_cut", *REBUILT)
+# Arms that are the run's own datasets (and trainings).
+RUN_ARMS = ("B3", "B2", "B1")
+ARMS = (*RUN_ARMS, "B3_cut", *REBUILT)
 # construction -> (its condensed arm, the random arm it is compared with): a decimated fill is a rule
 # for the condensed set alone, so its random arm is the random set in the same layout.
 CONSTRUCTIONS = {
@@ -70,21 +72,22 @@ def pipeline_params(results: Path, task: str, config_files=()):
     run wrote one (a finished ``all``), else ``config.yaml`` with ``config_files`` over it, as the
     run was started (:func:`build_arms` checks that B2 and B1 rebuilt with them are the run's)."""
     import yaml
+    from snakemake.utils import update_config
 
     from tsdpipe.datasets.registry import BuildParams, settings_from_mapping
+    from tsdpipe.workflow.config import task_build_settings
 
     manifest = results / "manifest.json"
     if manifest.is_file():
-        datasets = json.loads(manifest.read_text())["config"].get("datasets", {})
-    else:
-        datasets = {}
+        config = json.loads(manifest.read_text())["config"]
+    else:  # merged as Snakemake merges --configfile over config.yaml
+        config = {}
         for path in (REPO / "config.yaml", *config_files):
-            section = (yaml.safe_load(Path(path).read_text()) or {}).get("datasets", {})
-            tasks = {**datasets.get("tasks", {}), **section.get("tasks", {})}
-            datasets = {**datasets, **section, "tasks": tasks}
-    section = {k: v for k, v in datasets.items() if k in {f.name for f in dataclasses.fields(BuildParams)}}
-    section.update(datasets.get("tasks", {}).get(task, {}))
-    return settings_from_mapping(BuildParams, section, what=f"datasets of {task}")
+            update_config(config, yaml.safe_load(Path(path).read_text()) or {})
+    # the defaults under what the config sets (an older manifest may lack a newer setting)
+    datasets = {**dataclasses.asdict(BuildParams()), **config.get("datasets", {})}
+    return settings_from_mapping(BuildParams, task_build_settings({"datasets": datasets}, task),
+                                 what=f"datasets of {task}")
 
 
 def cut_at(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -123,7 +126,7 @@ def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> d
     source = results / task
     params = pipeline_params(results, task, config_files)
     demos, saliency = source / "demos.hdf5", source / "saliency.h5"
-    paths = {name: source / "datasets" / f"{name}.hdf5" for name in ("B3", "B2", "B1")}
+    paths = {name: source / "datasets" / f"{name}.hdf5" for name in RUN_ARMS}
     work.mkdir(parents=True, exist_ok=True)
     for name in ("B2", "B1"):  # the rebuilt segments layout must equal the run's (same settings)
         check = work / f"{name}_check_{os.getpid()}.hdf5"  # slices of the study may run at once
@@ -156,7 +159,7 @@ def frame_rows(results: Path, task: str, work: Path, arms) -> dict[str, dict]:
     """The frame-count row of every arm: the run's datasets' rows, and the rebuilt arms' own."""
     rows = {}
     for arm in arms:
-        path = (results / task / "datasets" / f"{arm}.json" if arm in ("B3", "B2", "B1") else work / f"{arm}.json")
+        path = results / task / "datasets" / f"{arm}.json" if arm in RUN_ARMS else work / f"{arm}.json"
         if path.is_file():
             rows[arm] = json.loads(path.read_text())
     return rows
@@ -252,8 +255,8 @@ def main(argv=None) -> int:
         parser.error(f"unknown arm {unknown[0]!r}; known: {', '.join(ARMS)}")
     import failure_study
 
-    paths = build_arms(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms", arms,
-                       args.configfile)
+    results, arms_dir = args.results.absolute(), args.work.absolute() / args.task / "arms"
+    paths = build_arms(results, args.task, arms_dir, arms, args.configfile)
     pairs = ",".join(p for p in args.pairs.split(",") if p and set(p.split(":")) <= set(arms))
     forwarded = ["--task", args.task, "--data", str(paths["B3"]), "--variants", "", "--seeds", args.seeds,
                  "--episodes", str(args.episodes), "--eval-seed", str(args.eval_seed),
@@ -262,14 +265,12 @@ def main(argv=None) -> int:
     if pairs:
         forwarded += ["--pairs", pairs]
     status = failure_study.main(forwarded)
-    differences_csv = args.out / f"failure_study_seed{args.eval_seed}_differences.csv"
     if status or not pairs:
         return status
     import pandas as pd
 
-    table = construction_table(pd.read_csv(differences_csv),
-                               frame_rows(args.results.absolute(), args.task, args.work.absolute() / args.task / "arms",
-                                          arms))
+    differences = pd.read_csv(args.out / f"failure_study_seed{args.eval_seed}_differences.csv")
+    table = construction_table(differences, frame_rows(results, args.task, arms_dir, arms))
     stem = args.out / f"constructions_seed{args.eval_seed}"
     table.to_csv(stem.with_suffix(".csv"), index=False)
     text = construction_markdown(table, args.eval_seed)

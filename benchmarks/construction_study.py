@@ -248,6 +248,9 @@ def main(argv=None) -> int:
                         help="the run's --configfile (over config.yaml), where its results hold no manifest.json")
     parser.add_argument("--work", type=Path, default=REPO / ".cache" / "construction_study")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "construction_study")
+    parser.add_argument("--records", type=Path, default=None,
+                        help="where the evaluations are recorded (default: in --work); a kept folder carries the "
+                             "study to another machine: an arm seed recorded there is not trained again")
     args = parser.parse_args(argv)
     arms = [a for a in args.arms.split(",") if a]
     unknown = sorted(set(arms) - set(ARMS))
@@ -261,6 +264,8 @@ def main(argv=None) -> int:
     forwarded = ["--task", args.task, "--data", str(paths["B3"]), "--variants", "", "--seeds", args.seeds,
                  "--episodes", str(args.episodes), "--eval-seed", str(args.eval_seed),
                  "--work", str(args.work / "runs"), "--out", str(args.out), "--reference", arms[0]]
+    if args.records:
+        forwarded += ["--records", str(args.records.absolute())]
     forwarded += [f"--data-variant={arm}={paths[arm]}" for arm in arms]
     if pairs:
         forwarded += ["--pairs", pairs]

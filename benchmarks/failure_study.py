@@ -19,7 +19,8 @@ Printed, and written to ``--out``:
 - ``failure_study_seed<eval seed>.png``: the classes of every variant, stacked.
 
 Trainings and evaluations live in ``--work`` (default ``.cache/failure_study``, git-ignored) and
-are reused on a rerun. A dataset inside a pipeline results folder
+are reused on a rerun; ``--records`` puts the evaluations elsewhere (a folder kept in the
+repository), and a policy whose evaluation is recorded there is not trained again. A dataset inside a pipeline results folder
 (``<results>/<task>/datasets/<NAME>.hdf5``) lends the study that folder's trainings of it wherever
 their recorded configuration equals the variant's, and its evaluations of them wherever they ran
 the study's (eval seed, episodes, ``--workers``, DDIM steps: the pipeline runs 2 workers), so a
@@ -141,12 +142,17 @@ def pipeline_evaluation(task: str, variant: Variant, seed: int, policy: Path, ar
     return {**record, "tags": {**record.get("tags", {}), "dataset": variant.name}, "lent_from": str(record_path)}
 
 
+def evaluation_record(task: str, variant: Variant, seed: int, args) -> Path:
+    """Where the evaluation of ``variant``'s training with ``seed`` is recorded (under ``--records``)."""
+    return (Path(args.records or args.work) / task / "eval" / f"seed{args.eval_seed}_n{args.episodes}"
+            / variant.name / f"seed{seed}.json")
+
+
 def evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> Path:
     from policy.evaluate import evaluate
     from tsdcore.cli_util import write_json
 
-    out = (Path(args.work) / task / "eval" / f"seed{args.eval_seed}_n{args.episodes}" / variant.name
-           / f"seed{seed}.json")
+    out = evaluation_record(task, variant, seed, args)
     lent = None if out.is_file() else pipeline_evaluation(task, variant, seed, policy, args)
     if lent is not None:
         print(f"evaluate {variant.name} seed {seed}: the pipeline's {lent['lent_from']}", flush=True)
@@ -176,6 +182,10 @@ def main(argv=None) -> int:
     parser.add_argument("--pairs", default="", metavar="A:B,...",
                         help="compare these pairs of variants (A minus B) instead of each with --reference")
     parser.add_argument("--work", default=str(REPO / ".cache" / "failure_study"))
+    parser.add_argument("--records", default=None,
+                        help="where evaluations are recorded (default: --work); a policy whose evaluation is "
+                             "recorded there is not trained again, so a kept folder of records carries a study "
+                             "to another machine")
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     args = parser.parse_args(argv)
 
@@ -199,8 +209,11 @@ def main(argv=None) -> int:
     paths = []
     for variant in variants:
         for seed in (int(s) for s in args.seeds.split(",")):
-            policy = trained_policy(args.task, variant, seed, Path(args.work))
-            paths.append(evaluation(args.task, variant, seed, policy, args))
+            record = evaluation_record(args.task, variant, seed, args)
+            if not record.is_file():
+                policy = trained_policy(args.task, variant, seed, Path(args.work))
+                record = evaluation(args.task, variant, seed, policy, args)
+            paths.append(record)
     episodes = episode_rows(paths)
     table = failure_table(episodes)
     names = [v.name for v in variants]

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import construction_study  # noqa: E402
@@ -40,3 +41,35 @@ def test_each_construction_pairs_its_condensed_arm_with_b3_and_its_own_random_ar
     assert "| decimated, joined (B2_decimated_joined / B1_joined) | 70.0% |" in lines[3]
     assert "+30.0 [+20.0, +40.0]*" in lines[3] and "not measured" in lines[3]
     assert "Evaluation seed 1000" in text
+
+
+def test_recorded_evaluations_carry_the_study_without_training(tmp_path):
+    """Arms whose evaluations lie in ``--records`` are read, not trained: the study's tables come
+    from the records alone and nothing is trained into ``--work``."""
+    import json
+
+    import failure_study
+
+    records = tmp_path / "records" / "can" / "eval" / "seed1000_n20"
+    for arm, failing in (("B3", 2), ("B2_joined", 12)):
+        for seed in range(3):
+            per_episode = [{"episode": i, "success": i >= failing, "steps": 10,
+                            "phase": "placed" if i >= failing else "start",
+                            "failure": None if i >= failing else "moving"} for i in range(20)]
+            path = records / arm / f"seed{seed}.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"task": "can", "train_seed": seed, "eval_seed": 1000, "episodes": 20,
+                                        "successes": 20 - failing, "success_rate": (20 - failing) / 20,
+                                        "per_episode": per_episode, "tags": {"dataset": arm}}))
+    work, out = tmp_path / "work", tmp_path / "out"
+    status = failure_study.main(["--task", "can", "--data", str(tmp_path / "absent_B3.hdf5"), "--variants", "",
+                                 "--episodes", "20", "--work", str(work), "--records", str(tmp_path / "records"),
+                                 "--out", str(out), "--reference", "B3",
+                                 f"--data-variant=B3={tmp_path / 'absent_B3.hdf5'}",
+                                 f"--data-variant=B2_joined={tmp_path / 'absent_joined.hdf5'}"])
+    assert status == 0 and not work.exists()
+    table = construction_study.construction_table(
+        pd.read_csv(out / "failure_study_seed1000_differences.csv"), {})
+    joined = table.set_index("construction").loc["joined"]
+    assert joined["vs_full_success"] == pytest.approx(-0.5) and joined["vs_full_success_resolved"]
+    assert pd.isna(joined["vs_random_success"])  # B1_joined was not among the records

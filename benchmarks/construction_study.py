@@ -121,6 +121,7 @@ def build_cut_full(demo_file: Path, saliency: Path, out: Path, params) -> dict:
 def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> dict[str, Path]:
     """The dataset file of every arm of ``arms``: the run's own, or built into ``work`` (reused
     when there)."""
+    from tsdcore import integrity
     from tsdpipe.datasets.build import build
 
     source = results / task
@@ -136,7 +137,8 @@ def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> d
             raise SystemExit(f"{name}: rebuilt with {params} it has {rebuilt['frames']} frames in "
                              f"{rebuilt['segments']} segments, the run's {recorded['frames']} in "
                              f"{recorded['segments']}: not the run's settings")
-        check.unlink()
+        for leftover in (check, integrity.sidecar(check)):  # the file and its digest
+            leftover.unlink(missing_ok=True)
     for arm, (name, changes) in REBUILT.items():
         paths[arm] = work / f"{arm}.hdf5"
         if arm in arms and not paths[arm].is_file():

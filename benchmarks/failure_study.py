@@ -34,6 +34,7 @@ variant with ``--reference``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -117,8 +118,6 @@ def pipeline_evaluation(task: str, variant: Variant, seed: int, policy: Path, ar
     beside a pipeline's ``policies/<NAME>/seed<seed>/policy.pt``) if it ran exactly the evaluation
     this study would: the same eval seed, episodes, workers (they batch the episodes), DDIM steps and
     episode length. None otherwise."""
-    import json
-
     from policy.model import policy_metadata
     from tsdcore import sim
 
@@ -163,6 +162,13 @@ def evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> Pa
         evaluate(policy, variant.data, args.episodes, args.eval_seed, out=out, workers=args.workers,
                  num_inference_steps=variant.evaluation.get("num_inference_steps"), tags={"dataset": variant.name})
         print(f"  {time.perf_counter() - t0:.0f} s", flush=True)
+    else:
+        return out
+    summary = policy.parent / "train.json"
+    if summary.is_file():  # a record outlives its policy: it says which kind of CPU trained it
+        record = json.loads(out.read_text())
+        record["trained_on"] = json.loads(summary.read_text()).get("cpu")
+        write_json(out, record)
     return out
 
 

@@ -299,18 +299,34 @@ def _step(state: TrainingState, cfg: PolicyConfig, dataset: SequenceDataset, tim
     return value
 
 
+def cpu_kind(cpuinfo: str) -> str | None:
+    """The first processor's model name with its family and model numbers from ``/proc/cpuinfo``'s
+    text (e.g. ``AMD EPYC (family 25, model 1)``): one model name may cover several kinds of CPU.
+    None where the text names no model."""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if not key and fields:
+            break  # the first processor's block is enough
+        fields.setdefault(key, value.strip())
+    if "model name" not in fields:
+        return None
+    numbers = [f"{name} {fields[key]}" for name, key in (("family", "cpu family"), ("model", "model")) if key in fields]
+    return fields["model name"] + (f" ({', '.join(numbers)})" if numbers else "")
+
+
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere): trainings are
-    bit-identical for a seed on one kind of CPU only, so train.json says which one made it."""
+    """This machine's :func:`cpu_kind` (``platform.processor()`` where there is no
+    ``/proc/cpuinfo``): trainings are bit-identical for a seed on one kind of CPU only, so
+    train.json says which one made it."""
     import platform
 
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        kind = cpu_kind(Path("/proc/cpuinfo").read_text())
     except OSError:
-        pass
-    return platform.processor() or "unknown"
+        kind = None
+    return kind or platform.processor() or "unknown"
 
 
 def _loss_curve(losses: list[float], every: int) -> list[list[float]]:

@@ -191,3 +191,14 @@ def test_lr_schedule_is_diffusers_after_warm_up_and_never_zero_before(schedule, 
         assert ours(step) == pytest.approx(reference(step), abs=1e-12), step
     for step in range(20):
         assert ours(step) == pytest.approx(reference(step + 1)) and ours(step) > 0
+
+
+def test_cpu_kind_names_family_and_model():
+    """One model name ("AMD EPYC") covers CPUs whose trainings differ: the kind carries the numbers."""
+    from policy.train import cpu_kind
+
+    block = "processor\t: {i}\nvendor_id\t: AuthenticAMD\ncpu family\t: {family}\nmodel\t\t: 1\nmodel name\t: AMD EPYC\n"
+    text = block.format(i=0, family=25) + "\n" + block.format(i=1, family=26)
+    assert cpu_kind(text) == "AMD EPYC (family 25, model 1)"
+    assert cpu_kind("model name\t: Intel(R) Xeon(R) Platinum 8481C\n") == "Intel(R) Xeon(R) Platinum 8481C"
+    assert cpu_kind("processor\t: 0\n") is None

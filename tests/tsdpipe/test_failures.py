@@ -95,6 +95,20 @@ def test_the_cli_writes_both_tables_and_the_figure_reads_them_back(evals, tmp_pa
     assert labels[:3] == ["failed before reached", "failed after lifted", "success"]
 
 
+def test_failure_bars_slant_long_names_and_widen_a_panel_of_many_bars():
+    arms = ["B1", "B2", "B3", "B2_whole", "B1_whole", "B2_joined", "B1_joined", "B2_decimated_joined"]
+    pooled = pd.DataFrame({"task": "can", "dataset": arms, "class": "success", "count": 10, "episodes": 10,
+                           "share": 1.0})
+    ax = figures.failure_bars(pooled, {"can": ("reached",)}).axes[0]
+    assert {t.get_rotation() for t in ax.get_xticklabels()} == {30.0}
+    assert ax.figure.get_figwidth() > 6.0  # eight bars get a wider panel than three
+    renderer = ax.figure.canvas.get_renderer()
+    names_bottom = min(t.get_window_extent(renderer).y0 for t in ax.get_xticklabels())
+    assert ax.get_legend().get_window_extent(renderer).y1 <= names_bottom  # the legend clears the names
+    short = figures.failure_bars(pooled[:3], {"can": ("reached",)}).axes[0]
+    assert {t.get_rotation() for t in short.get_xticklabels()} == {0.0} and short.figure.get_figwidth() == 6.0
+
+
 def test_pooled_classes_pool_over_seeds():
     table = pd.DataFrame({"task": "can", "dataset": "B3", "seed": [0, 0, 1], "eval_seed": 0,
                           "class": ["start: moving", "success", "success"], "phase": ["start", "", ""],

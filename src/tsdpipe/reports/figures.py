@@ -180,7 +180,10 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
     from tsdpipe.datasets.registry import DATASETS
 
     tasks = sorted(pooled["task"].unique()) or ["(no evaluations)"]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, 5.2 * len(tasks)), 6.2), squeeze=False)
+    # a panel 5.2 in wide up to six bars, wider beyond (0.65 in a bar)
+    widths = [max(5.2, 1.3 + 0.65 * pooled.loc[pooled["task"] == t, "dataset"].nunique()) for t in tasks]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, sum(widths)), 6.2), squeeze=False,
+                             gridspec_kw={"width_ratios": widths})
     for ax, task in zip(axes[0], tasks):
         handles: dict = {}
         rows = pooled[pooled["task"] == task]
@@ -206,7 +209,10 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
         for x, d in enumerate(datasets):
             n = int(rows[rows["dataset"] == d]["episodes"].iloc[0])
             ax.annotate(f"n={n}", (x, 100), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
-        ax.set_xticks(range(len(datasets)), datasets)
+        # names longer than a bar is wide (B2_no_precise, B2_decimated_joined) slant so none overlaps
+        slanted = max(map(len, datasets)) > 3
+        ax.set_xticks(range(len(datasets)), datasets, rotation=30 if slanted else 0,
+                      ha="right" if slanted else "center", rotation_mode="anchor")
         ax.set_xlim(-0.6, max(len(datasets), 3) - 0.4)  # a lone bar as wide as one of three
         ax.set_ylabel("share of episodes (%)")
         ax.set_ylim(0, 108)
@@ -218,6 +224,13 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
                   frameon=False, fontsize=8)
     fig.suptitle("How episodes end: the furthest phase of each failure (colour)\nand how it ended (hatch)",
                  fontsize=10)
+    fig.tight_layout()
+    renderer = fig.canvas.get_renderer()
+    for ax in axes[0]:  # each legend just below its (perhaps slanted) names
+        lowest = min((t.get_window_extent(renderer).y0 for t in ax.get_xticklabels()), default=None)
+        if lowest is not None and ax.get_legend() is not None:
+            below = ax.transAxes.inverted().transform((0, lowest))[1]
+            ax.get_legend().set_bbox_to_anchor((0.5, min(-0.08, below - 0.02)))
     fig.tight_layout()
     return fig
 

@@ -63,7 +63,9 @@ CONSTRUCTIONS = {
 }
 PAIRS = ("B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_whole:B3,"
          "B2_joined:B3,B2_joined:B1_joined,B2_decimated_whole:B3,B2_decimated_whole:B1_whole,"
-         "B2_decimated_joined:B3,B2_decimated_joined:B1_joined")
+         "B2_decimated_joined:B3,B2_decimated_joined:B1_joined,"
+         # each construction against the default's segments: what choosing it would change
+         "B2_joined:B2,B1_joined:B1,B2_decimated_joined:B2,B2_decimated_whole:B2")
 
 
 def pipeline_params(results: Path, task: str, config_files=()):

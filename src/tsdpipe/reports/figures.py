@@ -210,7 +210,7 @@ def failure_bars(pooled: pd.DataFrame, phases: dict):
             n = int(rows[rows["dataset"] == d]["episodes"].iloc[0])
             ax.annotate(f"n={n}", (x, 100), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
         # names longer than a bar is wide (B2_no_precise, B2_decimated_joined) slant so none overlaps
-        slanted = max(map(len, datasets)) > 3
+        slanted = max(map(len, datasets), default=0) > 3
         ax.set_xticks(range(len(datasets)), datasets, rotation=30 if slanted else 0,
                       ha="right" if slanted else "center", rotation_mode="anchor")
         ax.set_xlim(-0.6, max(len(datasets), 3) - 0.4)  # a lone bar as wide as one of three

@@ -148,27 +148,27 @@ def evaluation_record(task: str, variant: Variant, seed: int, args) -> Path:
 
 
 def evaluation(task: str, variant: Variant, seed: int, policy: Path, args) -> Path:
+    """Record the evaluation of ``policy`` (not recorded yet): the pipeline's own where it ran this
+    study's (:func:`pipeline_evaluation`), a new one otherwise. A record outlives its policy, so it
+    says which kind of CPU trained it (``trained_on``, train.json's ``cpu``)."""
     from policy.evaluate import evaluate
     from tsdcore.cli_util import write_json
 
     out = evaluation_record(task, variant, seed, args)
-    lent = None if out.is_file() else pipeline_evaluation(task, variant, seed, policy, args)
-    if lent is not None:
-        print(f"evaluate {variant.name} seed {seed}: the pipeline's {lent['lent_from']}", flush=True)
-        write_json(out, lent)
-    elif not out.is_file():
+    record = pipeline_evaluation(task, variant, seed, policy, args)
+    if record is not None:
+        print(f"evaluate {variant.name} seed {seed}: the pipeline's {record['lent_from']}", flush=True)
+    else:
         print(f"evaluate {variant.name} seed {seed} -> {out}", flush=True)
         t0 = time.perf_counter()
-        evaluate(policy, variant.data, args.episodes, args.eval_seed, out=out, workers=args.workers,
-                 num_inference_steps=variant.evaluation.get("num_inference_steps"), tags={"dataset": variant.name})
+        record = evaluate(policy, variant.data, args.episodes, args.eval_seed, workers=args.workers,
+                          num_inference_steps=variant.evaluation.get("num_inference_steps"),
+                          tags={"dataset": variant.name})
         print(f"  {time.perf_counter() - t0:.0f} s", flush=True)
-    else:
-        return out
     summary = policy.parent / "train.json"
-    if summary.is_file():  # a record outlives its policy: it says which kind of CPU trained it
-        record = json.loads(out.read_text())
+    if summary.is_file():
         record["trained_on"] = json.loads(summary.read_text()).get("cpu")
-        write_json(out, record)
+    write_json(out, record)
     return out
 
 

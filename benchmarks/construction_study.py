@@ -73,19 +73,12 @@ def pipeline_params(results: Path, task: str, config_files=()):
     run's config, with the task's own settings over it. The config is ``manifest.json``'s where the
     run wrote one (a finished ``all``), else ``config.yaml`` with ``config_files`` over it, as the
     run was started (:func:`build_arms` checks that B2 and B1 rebuilt with them are the run's)."""
-    import yaml
-    from snakemake.utils import update_config
-
+    from failure_study import run_config
     from tsdpipe.datasets.registry import BuildParams, settings_from_mapping
     from tsdpipe.workflow.config import task_build_settings
 
     manifest = results / "manifest.json"
-    if manifest.is_file():
-        config = json.loads(manifest.read_text())["config"]
-    else:  # merged as Snakemake merges --configfile over config.yaml
-        config = {}
-        for path in (REPO / "config.yaml", *config_files):
-            update_config(config, yaml.safe_load(Path(path).read_text()) or {})
+    config = json.loads(manifest.read_text())["config"] if manifest.is_file() else run_config(config_files)
     # the defaults under what the config sets (an older manifest may lack a newer setting)
     datasets = {**dataclasses.asdict(BuildParams()), **config.get("datasets", {})}
     return settings_from_mapping(BuildParams, task_build_settings({"datasets": datasets}, task),
@@ -249,7 +242,8 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--configfile", type=Path, action="append", default=[],
-                        help="the run's --configfile (over config.yaml), where its results hold no manifest.json")
+                        help="the run's --configfile (over config.yaml): its recipe, and its datasets' settings "
+                             "where its results hold no manifest.json")
     parser.add_argument("--work", type=Path, default=REPO / ".cache" / "construction_study")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "construction_study")
     parser.add_argument("--records", type=Path, default=None,
@@ -270,6 +264,7 @@ def main(argv=None) -> int:
                  "--work", str(args.work / "runs"), "--out", str(args.out), "--reference", arms[0]]
     if args.records:
         forwarded += ["--records", str(args.records.absolute())]
+    forwarded += [f"--configfile={path.absolute()}" for path in args.configfile]
     forwarded += [f"--data-variant={arm}={paths[arm]}" for arm in arms]
     if pairs:
         forwarded += ["--pairs", pairs]

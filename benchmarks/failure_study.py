@@ -1,7 +1,7 @@
 """Why a task's B3 policies fail, and what one change does to it: failure classes per variant.
 
 Each variant is one change from the pipeline's recipe for the task (``config.yaml``'s policy
-settings, e.g. Can's 10000 steps): a policy setting (trained anew), an evaluation setting (DDIM
+settings, e.g. Can's 10000 steps, with a run's ``--configfile`` over them): a policy setting (trained anew), an evaluation setting (DDIM
 steps; it reuses the trainings of the variant without it), or other demonstrations
 (``--data-variant NAME=B3.hdf5``: the B3 of a demo file made by a changed scripted expert).
 Every variant gets ``--seeds`` training seeds, every policy is evaluated on the same
@@ -72,18 +72,29 @@ class Variant:
     data_name: str = "default"
 
 
-def pipeline_recipe(task: str) -> dict:
-    """The policy settings the default run trains ``task`` with (config.yaml: params, then the task's)."""
-    config = yaml.safe_load((REPO / "config.yaml").read_text())["policy"]
+def run_config(config_files=()) -> dict:
+    """A run's config as Snakemake merges it: ``config.yaml``, then each ``--configfile`` over it."""
+    from snakemake.utils import update_config
+
+    config = {}
+    for path in (REPO / "config.yaml", *config_files):
+        update_config(config, yaml.safe_load(Path(path).read_text()) or {})
+    return config
+
+
+def pipeline_recipe(task: str, config_files=()) -> dict:
+    """The policy settings a run trains ``task`` with (its config's params, then the task's): the
+    default run's, or with ``config_files`` the run started with them."""
+    config = run_config(config_files)["policy"]
     return {**config.get("params", {}), **config.get("tasks", {}).get(task, {}).get("params", {})}
 
 
-def training_config(task: str, variant: Variant, seed: int):
-    """The variant's training: the pipeline's recipe with its changes ("2x" doubles the recipe's
-    ``train_steps``)."""
+def training_config(task: str, variant: Variant, seed: int, config_files=()):
+    """The variant's training: the run's recipe (:func:`pipeline_recipe`) with its changes ("2x"
+    doubles the recipe's ``train_steps``)."""
     from policy.config import PolicyConfig
 
-    recipe = pipeline_recipe(task)
+    recipe = pipeline_recipe(task, config_files)
     full = {**PolicyConfig().to_dict(), **recipe}
     changes = {k: 2 * full[k] if v == "2x" else v for k, v in variant.policy.items()}
     return PolicyConfig.from_dict({**recipe, **changes, "seed": seed, "num_threads": 1})
@@ -93,13 +104,14 @@ def _same_training(a: dict, b: dict) -> bool:
     return {k: v for k, v in a.items() if k not in BOOKKEEPING} == {k: v for k, v in b.items() if k not in BOOKKEEPING}
 
 
-def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
+def trained_policy(task: str, variant: Variant, seed: int, work: Path, config_files=()) -> Path:
     """The policy.pt of ``variant``'s training with ``seed``: the pipeline's if its B3 lies in a
-    results folder that holds the same training, else one trained (or resumed) in ``work``."""
+    results folder that holds the same training, else one trained (or resumed) in ``work``. A
+    training already in ``work`` with another recipe (another run's config) is an error, not reused."""
     from policy.model import load_policy
     from policy.train import train
 
-    cfg = training_config(task, variant, seed)
+    cfg = training_config(task, variant, seed, config_files)
     data = variant.data.absolute()  # not resolve(): a cached result is a link into the cache
     if data.parent.name == "datasets":
         candidate = data.parents[1] / "policies" / data.stem / f"seed{seed}" / "policy.pt"
@@ -110,6 +122,11 @@ def trained_policy(task: str, variant: Variant, seed: int, work: Path) -> Path:
     if not (out / "train.json").is_file():  # written last: the training ended
         print(f"train {variant.name} seed {seed} -> {out}", flush=True)
         train(cfg, variant.data, out, resume=(out / "checkpoint.pt").is_file(), progress=False)
+    trained = load_policy(out / "policy.pt", "cpu")[1]["config"]
+    if not _same_training(trained, cfg.to_dict()):
+        changed = sorted(k for k in cfg.to_dict() if k not in BOOKKEEPING and trained.get(k) != cfg.to_dict()[k])
+        raise SystemExit(f"{out}: trained with other settings than this study's recipe ({', '.join(changed)}); "
+                         "move it away or use another --work")
     return out / "policy.pt"
 
 
@@ -192,6 +209,8 @@ def main(argv=None) -> int:
                         help="where evaluations are recorded (default: --work); a policy whose evaluation is "
                              "recorded there is not trained again, so a kept folder of records carries a study "
                              "to another machine")
+    parser.add_argument("--configfile", type=Path, action="append", default=[],
+                        help="a run's --configfile over config.yaml: its recipe is the one trained")
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     args = parser.parse_args(argv)
 
@@ -217,7 +236,7 @@ def main(argv=None) -> int:
         for seed in (int(s) for s in args.seeds.split(",")):
             record = evaluation_record(args.task, variant, seed, args)
             if not record.is_file():
-                policy = trained_policy(args.task, variant, seed, Path(args.work))
+                policy = trained_policy(args.task, variant, seed, Path(args.work), args.configfile)
                 record = evaluation(args.task, variant, seed, policy, args)
             paths.append(record)
     episodes = episode_rows(paths)

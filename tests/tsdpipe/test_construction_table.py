@@ -73,3 +73,18 @@ def test_recorded_evaluations_carry_the_study_without_training(tmp_path):
     joined = table.set_index("construction").loc["joined"]
     assert joined["vs_full_success"] == pytest.approx(-0.5) and joined["vs_full_success_resolved"]
     assert pd.isna(joined["vs_random_success"])  # B1_joined was not among the records
+
+
+def test_a_runs_config_file_sets_the_recipe_the_study_trains():
+    """Square's arms train with the recipe of the run that built them: configs/five_tasks.yaml's
+    (10000 steps, 6-D rotations) over config.yaml's (5000 steps, the default rotations)."""
+    import failure_study
+
+    repo = Path(__file__).resolve().parents[2]
+    variant = failure_study.Variant("B2", repo / "B2.hdf5", data_name="B2")
+    default = failure_study.training_config("square", variant, seed=1)
+    five_tasks = failure_study.training_config("square", variant, seed=1,
+                                               config_files=[repo / "configs" / "five_tasks.yaml"])
+    assert (default.train_steps, five_tasks.train_steps) == (5000, 10000)
+    assert five_tasks.rotations == "rotation_6d" != default.rotations
+    assert five_tasks.seed == 1 and five_tasks.num_threads == 1

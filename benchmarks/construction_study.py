@@ -12,7 +12,10 @@ frames dropped, with arms built from the run's own demos and TSD masks:
 - ``B2_joined``, ``B1_joined``: the same kept frames with ``datasets.layout: joined`` (each demo's
   kept frames joined into one shorter trajectory, windows across the joins);
 - ``B2_decimated_whole``, ``B2_decimated_joined``: B2 with ``datasets.transitional: decimated``
-  (every transit thinned evenly to the budget) in those two layouts.
+  (every transit thinned evenly to the budget) in those two layouts;
+- ``B3_thinned_whole``: every demo thinned evenly to B2's frame count, saliency unused, stored whole
+  (the spacing of ``B2_decimated_whole`` without its salient frames: whether its lead over the
+  random ``B1_whole`` is saliency or even spacing).
 
 Every arm is trained with the pipeline's recipe and ``--seeds`` training seeds and evaluated on
 the same ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed) by
@@ -51,7 +54,7 @@ REBUILT = {
 }
 # Arms that are the run's own datasets (and trainings).
 RUN_ARMS = ("B3", "B2", "B1")
-ARMS = (*RUN_ARMS, "B3_cut", *REBUILT)
+ARMS = (*RUN_ARMS, "B3_cut", *REBUILT, "B3_thinned_whole")
 # construction -> (its condensed arm, the random arm it is compared with): a decimated fill is a rule
 # for the condensed set alone, so its random arm is the random set in the same layout.
 CONSTRUCTIONS = {
@@ -65,7 +68,9 @@ PAIRS = ("B2:B3,B2:B1,B3_cut:B3,B2_whole:B2,B1_whole:B1,B2_whole:B1_whole,B2_who
          "B2_joined:B3,B2_joined:B1_joined,B2_decimated_whole:B3,B2_decimated_whole:B1_whole,"
          "B2_decimated_joined:B3,B2_decimated_joined:B1_joined,"
          # each construction against the default's segments: what choosing it would change
-         "B2_joined:B2,B1_joined:B1,B2_decimated_joined:B2,B2_decimated_whole:B2")
+         "B2_joined:B2,B1_joined:B1,B2_decimated_joined:B2,B2_decimated_whole:B2,"
+         # even spacing without saliency
+         "B2_decimated_whole:B3_thinned_whole,B3_thinned_whole:B3,B3_thinned_whole:B1_whole")
 
 
 def pipeline_params(results: Path, task: str, config_files=()):
@@ -113,6 +118,28 @@ def build_cut_full(demo_file: Path, saliency: Path, out: Path, params) -> dict:
                           file_attrs={"dataset": "B3_cut"})
 
 
+def thinned_masks(lengths, n_kept: int) -> list[np.ndarray]:
+    """``n_kept`` frames of demos of ``lengths`` frames, evenly spaced over all of them
+    (:func:`tsdpipe.datasets.selection.decimate`, saliency unused): one mask per demo."""
+    from tsdpipe.datasets.selection import decimate
+
+    return np.split(decimate(int(sum(lengths)), n_kept), np.cumsum(lengths)[:-1])
+
+
+def build_thinned_whole(demo_file: Path, saliency: Path, out: Path, params) -> dict:
+    """Every demo of B3 thinned evenly to B2's frame count (:func:`thinned_masks`), stored whole:
+    only the kept frames anchor a training window."""
+    from tsdpipe.datasets.build import read_source, write_dataset
+    from tsdpipe.datasets.registry import dataset_spec
+    from tsdpipe.datasets.selection import kept_masks
+
+    names, lengths, precise, agile, source_sha, _ = read_source(demo_file, saliency)
+    b2, _ = kept_masks(dataset_spec("B2"), lengths, precise, agile, params)
+    keep = thinned_masks(lengths, int(sum(int(m.sum()) for m in b2)))
+    return write_dataset(demo_file, names, keep, out, params=dataclasses.replace(params, layout="whole_demos"),
+                         file_attrs={"dataset": "B3_thinned_whole", "source_sha256": source_sha})
+
+
 def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> dict[str, Path]:
     """The dataset file of every arm of ``arms``: the run's own, or built into ``work`` (reused
     when there)."""
@@ -142,6 +169,9 @@ def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> d
     paths["B3_cut"] = work / "B3_cut.hdf5"
     if "B3_cut" in arms and not paths["B3_cut"].is_file():
         built("B3_cut", build_cut_full(demos, saliency, paths["B3_cut"], params), work)
+    paths["B3_thinned_whole"] = work / "B3_thinned_whole.hdf5"
+    if "B3_thinned_whole" in arms and not paths["B3_thinned_whole"].is_file():
+        built("B3_thinned_whole", build_thinned_whole(demos, saliency, paths["B3_thinned_whole"], params), work)
     return paths
 
 

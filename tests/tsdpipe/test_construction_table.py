@@ -88,3 +88,17 @@ def test_a_runs_config_file_sets_the_recipe_the_study_trains():
     assert (default.train_steps, five_tasks.train_steps) == (5000, 10000)
     assert five_tasks.rotations == "rotation_6d" != default.rotations
     assert five_tasks.seed == 1 and five_tasks.num_threads == 1
+
+
+def test_the_thinned_arm_spaces_its_frames_evenly_through_every_demo():
+    """B3_thinned_whole keeps B2's number of frames, at most one frame dropped in a row when it
+    keeps more than half, each demo's share within a frame of the whole's."""
+    import numpy as np
+
+    lengths = (30, 25, 41)
+    masks = construction_study.thinned_masks(lengths, 72)
+    assert [len(m) for m in masks] == list(lengths) and sum(int(m.sum()) for m in masks) == 72
+    flat = np.concatenate(masks)
+    assert not (~flat[:-1] & ~flat[1:]).any()  # no two dropped frames side by side
+    for n, mask in zip(lengths, masks):
+        assert abs(int(mask.sum()) - n * 72 / sum(lengths)) <= 1

@@ -140,6 +140,10 @@ def build_thinned_whole(demo_file: Path, saliency: Path, out: Path, params) -> d
                          file_attrs={"dataset": "B3_thinned_whole", "source_sha256": source_sha})
 
 
+# Arms built here from the run's demos and masks by their own rule: arm -> builder.
+BUILT_HERE = {"B3_cut": build_cut_full, "B3_thinned_whole": build_thinned_whole}
+
+
 def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> dict[str, Path]:
     """The dataset file of every arm of ``arms``: the run's own, or built into ``work`` (reused
     when there)."""
@@ -166,12 +170,10 @@ def build_arms(results: Path, task: str, work: Path, arms, config_files=()) -> d
         if arm in arms and not paths[arm].is_file():
             row = build(demos, saliency, name, paths[arm], dataclasses.replace(params, **changes))
             built(arm, row, work)
-    paths["B3_cut"] = work / "B3_cut.hdf5"
-    if "B3_cut" in arms and not paths["B3_cut"].is_file():
-        built("B3_cut", build_cut_full(demos, saliency, paths["B3_cut"], params), work)
-    paths["B3_thinned_whole"] = work / "B3_thinned_whole.hdf5"
-    if "B3_thinned_whole" in arms and not paths["B3_thinned_whole"].is_file():
-        built("B3_thinned_whole", build_thinned_whole(demos, saliency, paths["B3_thinned_whole"], params), work)
+    for arm, builder in BUILT_HERE.items():
+        paths[arm] = work / f"{arm}.hdf5"
+        if arm in arms and not paths[arm].is_file():
+            built(arm, builder(demos, saliency, paths[arm], params), work)
     return paths
 
 

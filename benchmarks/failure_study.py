@@ -1,8 +1,9 @@
 """Why a task's B3 policies fail, and what one change does to it: failure classes per variant.
 
 Each variant is one change from the pipeline's recipe for the task (``config.yaml``'s policy
-settings, e.g. Can's 10000 steps, with a run's ``--configfile`` over them): a policy setting (trained anew), an evaluation setting (DDIM
-steps; it reuses the trainings of the variant without it), or other demonstrations
+settings, e.g. Can's 10000 steps, with a run's ``--configfile`` over them): a policy setting
+(trained anew), an evaluation setting (DDIM steps; it reuses the trainings of the variant without
+it), or other demonstrations
 (``--data-variant NAME=B3.hdf5``: the B3 of a demo file made by a changed scripted expert).
 Every variant gets ``--seeds`` training seeds, every policy is evaluated on the same
 ``--episodes`` episodes of ``--eval-seed`` (default 1000, the development seed; the tables use 0),
@@ -122,9 +123,10 @@ def trained_policy(task: str, variant: Variant, seed: int, work: Path, config_fi
     if not (out / "train.json").is_file():  # written last: the training ended
         print(f"train {variant.name} seed {seed} -> {out}", flush=True)
         train(cfg, variant.data, out, resume=(out / "checkpoint.pt").is_file(), progress=False)
-    trained = load_policy(out / "policy.pt", "cpu")[1]["config"]
-    if not _same_training(trained, cfg.to_dict()):
-        changed = sorted(k for k in cfg.to_dict() if k not in BOOKKEEPING and trained.get(k) != cfg.to_dict()[k])
+    trained, wanted = load_policy(out / "policy.pt", "cpu")[1]["config"], cfg.to_dict()
+    if not _same_training(trained, wanted):
+        changed = sorted(k for k in wanted.keys() | trained.keys()
+                         if k not in BOOKKEEPING and trained.get(k) != wanted.get(k))
         raise SystemExit(f"{out}: trained with other settings than this study's recipe ({', '.join(changed)}); "
                          "move it away or use another --work")
     return out / "policy.pt"

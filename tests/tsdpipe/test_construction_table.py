@@ -102,3 +102,9 @@ def test_the_thinned_arm_spaces_its_frames_evenly_through_every_demo():
     assert not (~flat[:-1] & ~flat[1:]).any()  # no two dropped frames side by side
     for n, mask in zip(lengths, masks):
         assert abs(int(mask.sum()) - n * 72 / sum(lengths)) <= 1
+
+
+def test_every_arm_has_one_way_to_be_built():
+    """ARMS (the study's order) names each of the run's arms, rebuilt arms and arms built here once."""
+    parts = (construction_study.RUN_ARMS, tuple(construction_study.REBUILT), tuple(construction_study.BUILT_HERE))
+    assert sorted(construction_study.ARMS) == sorted(name for part in parts for name in part)
